@@ -1,0 +1,58 @@
+//! The `ovi` command line.
+//!
+//! Every subcommand lives in its own module under [`cmd`]; this file only parses the
+//! command line and maps errors to exit codes: **2** for bad user input (a config key, a
+//! tensor file, a flag), **1** for anything else. Errors are printed to stderr.
+
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+
+pub mod cmd;
+pub mod error;
+
+pub use error::CliError;
+
+/// `ovi`: Optimistic Value Instructors and the value-decomposition baselines.
+#[derive(Debug, Parser)]
+#[command(name = "ovi", version, about, propagate_version = true)]
+pub struct Cli {
+    /// The subcommand to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `ovi`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Dump a module's forward value and every gradient for comparison with PyTorch.
+    Grads(cmd::grads::Args),
+    /// Run an environment with a scripted or random policy and print return statistics.
+    Rollout(cmd::rollout::Args),
+}
+
+/// Parses `args` (including the program name), runs the command and returns the exit code.
+pub fn main_with_args<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    let result = match cli.command {
+        Command::Grads(a) => cmd::grads::run(a),
+        Command::Rollout(a) => cmd::rollout::run(a),
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("ovi: error: {e}");
+            e.exit_code()
+        }
+    }
+}
