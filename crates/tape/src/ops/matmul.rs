@@ -1,0 +1,114 @@
+//! Matrix products, the only ops whose cost grows faster than their data. All three run on
+//! `matrixmultiply`'s kernels through `ndarray::linalg::general_mat_mul`, and every VJP
+//! accumulates straight into the gradient buffer (`β = 1`), with no temporary.
+
+use super::{sl, sl_mut, Acc, Op};
+use crate::tape::Node;
+use crate::{Mat, Tape, Var};
+use ndarray::linalg::general_mat_mul;
+
+impl Tape {
+    /// `Y = A·B` for `A: m×k`, `B: k×n`. VJP: `∂L/∂A = G·Bᵀ`, `∂L/∂B = Aᵀ·G`.
+    #[must_use = "ops return a new node"]
+    pub fn matmul(&mut self, a: Var, b: Var) -> Var {
+        let ((m, k), (k2, n)) = (self.shape(a), self.shape(b));
+        if k != k2 {
+            panic!(
+                "ovi-tape: `matmul`: inner dimensions differ: {} · {}",
+                self.describe(a),
+                self.describe(b)
+            );
+        }
+        let mut out = self.pool.zeros(m, n);
+        let (va, vb) = (&self.nodes[a.index()].value, &self.nodes[b.index()].value);
+        general_mat_mul(1.0, va, vb, 0.0, &mut out);
+        self.push(out, Op::MatMul(a, b), "matmul")
+    }
+
+    /// `Y = X·Wᵀ` for `X: m×k` and a PyTorch-shaped weight `W: n×k`.
+    /// VJP: `∂L/∂X = G·W`, `∂L/∂W = Gᵀ·X`.
+    #[must_use = "ops return a new node"]
+    pub fn matmul_t(&mut self, x: Var, w: Var) -> Var {
+        let ((m, k), (n, k2)) = (self.shape(x), self.shape(w));
+        if k != k2 {
+            panic!(
+                "ovi-tape: `matmul_t`: X·Wᵀ needs X's and W's columns equal: {} and {}",
+                self.describe(x),
+                self.describe(w)
+            );
+        }
+        let mut out = self.pool.zeros(m, n);
+        let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
+        general_mat_mul(1.0, vx, &vw.t(), 0.0, &mut out);
+        self.push(out, Op::MatMulT(x, w), "matmul_t")
+    }
+
+    /// The fused affine map of PyTorch's `nn.Linear`: `Y = X·Wᵀ + 1·bᵀ` for `X: m×k`,
+    /// `W: n×k` and a bias row `b: 1×n` (or none).
+    /// VJP: `∂L/∂X = G·W`, `∂L/∂W = Gᵀ·X`, `∂L/∂b = 1ᵀ·G` (column sums of `G`).
+    #[must_use = "ops return a new node"]
+    pub fn linear(&mut self, x: Var, w: Var, b: Option<Var>) -> Var {
+        let ((m, k), (n, k2)) = (self.shape(x), self.shape(w));
+        if k != k2 {
+            panic!(
+                "ovi-tape: `linear`: input columns must equal weight columns (weight is out×in): {} and {}",
+                self.describe(x),
+                self.describe(w)
+            );
+        }
+        if let Some(b) = b {
+            if self.shape(b) != (1, n) {
+                panic!(
+                    "ovi-tape: `linear`: bias must be 1×{n} for {}, got {}",
+                    self.describe(w),
+                    self.describe(b)
+                );
+            }
+        }
+        let mut out = self.pool.zeros(m, n);
+        if let Some(b) = b {
+            let bias = sl(&self.nodes[b.index()].value);
+            for row in sl_mut(&mut out).chunks_exact_mut(n) {
+                row.copy_from_slice(bias);
+            }
+        }
+        let beta = if b.is_some() { 1.0 } else { 0.0 };
+        let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
+        general_mat_mul(1.0, vx, &vw.t(), beta, &mut out);
+        self.push(out, Op::Linear(x, w, b), "linear")
+    }
+}
+
+/// The VJPs of `matmul`, `matmul_t` and `linear`.
+pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
+    let val = |v: Var| &nodes[v.index()].value;
+    match *op {
+        Op::MatMul(a, b) => {
+            if let Some(d) = acc.slot(a) {
+                general_mat_mul(1.0, g, &val(b).t(), 1.0, d);
+            }
+            if let Some(d) = acc.slot(b) {
+                general_mat_mul(1.0, &val(a).t(), g, 1.0, d);
+            }
+        }
+        Op::MatMulT(x, w) | Op::Linear(x, w, _) => {
+            if let Some(d) = acc.slot(x) {
+                general_mat_mul(1.0, g, val(w), 1.0, d);
+            }
+            if let Some(d) = acc.slot(w) {
+                general_mat_mul(1.0, &g.t(), val(x), 1.0, d);
+            }
+            if let Op::Linear(_, _, Some(b)) = *op {
+                if let Some(d) = acc.slot(b) {
+                    let d = sl_mut(d);
+                    for row in sl(g).chunks_exact(d.len()) {
+                        for (d, &g) in d.iter_mut().zip(row) {
+                            *d += g;
+                        }
+                    }
+                }
+            }
+        }
+        _ => unreachable!("matmul::vjp called on {op:?}"),
+    }
+}

@@ -1,0 +1,321 @@
+//! The tape itself: a Wengert list of nodes, its leaves, names and inspection.
+//!
+//! Every op appends one [`Node`] holding its value and, when a gradient must flow through
+//! it, the [`Op`] that made it (its parents and what the backward rule needs). Nodes that no
+//! gradient can reach are stored as plain constants: no parents, no saved state.
+
+use crate::ops::Op;
+use crate::pool::Pool;
+use crate::{Mat, Real};
+use ndarray::ArrayView2;
+use std::sync::Arc;
+
+/// A handle to a node on a [`Tape`]: a small `Copy` index, valid until the tape is cleared.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Var(pub(crate) u32);
+
+impl Var {
+    /// The node's position on the tape (creation order).
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// One entry of the Wengert list.
+#[derive(Debug)]
+pub(crate) struct Node {
+    /// The forward value (standard layout, rows = samples).
+    pub(crate) value: Mat,
+    /// How the node was made; [`Op::Leaf`] when no gradient flows through it.
+    pub(crate) op: Op,
+    /// The op's name for reports and error messages (kept even when `op` is a leaf).
+    pub(crate) kind: &'static str,
+    /// Whether a gradient must be computed for this node.
+    pub(crate) requires_grad: bool,
+    /// Keep this node's gradient after backward (leaves that require grad always keep it).
+    pub(crate) retain: bool,
+    /// An optional human name (parameter names, `q_tot`, ...).
+    pub(crate) name: Option<Arc<str>>,
+}
+
+/// A reverse-mode autodiff tape over 2-D matrices.
+///
+/// Build the forward pass by calling op methods (`matmul`, `relu`, ...) which return
+/// [`Var`] handles; call [`Tape::backward`] on a 1 × 1 loss; read gradients with
+/// [`Tape::grad`] or [`Tape::grad_by_name`]; [`Tape::clear`] before the next step.
+#[derive(Debug)]
+pub struct Tape {
+    pub(crate) nodes: Vec<Node>,
+    pub(crate) grads: Vec<Option<Mat>>,
+    pub(crate) pool: Pool,
+    pub(crate) grad_enabled: bool,
+    pub(crate) anomaly: bool,
+}
+
+impl Default for Tape {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Tape {
+    /// An empty tape with gradients enabled and anomaly checks off.
+    pub fn new() -> Self {
+        Tape {
+            nodes: Vec::new(),
+            grads: Vec::new(),
+            pool: Pool::default(),
+            grad_enabled: true,
+            anomaly: false,
+        }
+    }
+
+    /// Number of nodes recorded.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether no node has been recorded since the last [`Tape::clear`].
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Forgets every node and gradient, keeping their storage for the next step.
+    ///
+    /// All [`Var`] handles become invalid. The settings (grad mode, anomaly mode) stay.
+    pub fn clear(&mut self) {
+        for node in self.nodes.drain(..) {
+            self.pool.give(node.value);
+        }
+        for g in self.grads.drain(..).flatten() {
+            self.pool.give(g);
+        }
+        self.pool.next_generation();
+    }
+
+    // ---------------------------------------------------------------- modes
+
+    /// Enables or disables gradient recording; returns the previous setting.
+    ///
+    /// With gradients disabled every op stores only its value (no parents, no saved state),
+    /// which is what acting and target computations want.
+    pub fn set_grad_enabled(&mut self, enabled: bool) -> bool {
+        std::mem::replace(&mut self.grad_enabled, enabled)
+    }
+
+    /// Whether ops currently record backward state.
+    pub fn grad_enabled(&self) -> bool {
+        self.grad_enabled
+    }
+
+    /// Runs `f` with gradient recording disabled, then restores the previous mode.
+    pub fn no_grad<R>(&mut self, f: impl FnOnce(&mut Tape) -> R) -> R {
+        let prev = self.set_grad_enabled(false);
+        let out = f(self);
+        self.set_grad_enabled(prev);
+        out
+    }
+
+    /// Turns anomaly mode on or off: when on, the first non-finite value produced by an op,
+    /// or non-finite gradient produced by a backward rule, panics naming the op and node.
+    pub fn set_anomaly_mode(&mut self, on: bool) {
+        self.anomaly = on;
+    }
+
+    // ---------------------------------------------------------------- leaves
+
+    /// A constant leaf: no gradient is ever computed for it.
+    pub fn constant(&mut self, value: Mat) -> Var {
+        let value = standard(value);
+        self.push_leaf(value, "constant", false)
+    }
+
+    /// A constant leaf copied from a view (into recycled storage).
+    pub fn constant_view(&mut self, value: ArrayView2<'_, Real>) -> Var {
+        let value = self.pool.copy_of(value);
+        self.push_leaf(value, "constant", false)
+    }
+
+    /// A 1 × 1 constant.
+    pub fn scalar(&mut self, x: Real) -> Var {
+        let mut m = self.pool.zeros(1, 1);
+        m[[0, 0]] = x;
+        self.push_leaf(m, "constant", false)
+    }
+
+    /// A leaf whose gradient is computed and kept (an input you want to differentiate by).
+    /// In no-grad mode it is a constant.
+    pub fn variable(&mut self, value: Mat) -> Var {
+        let value = standard(value);
+        let rg = self.grad_enabled;
+        self.push_leaf(value, "variable", rg)
+    }
+
+    /// A named parameter leaf, copied from `value` (the parameter store keeps the original).
+    /// Its gradient is kept after backward and readable by handle or by `name`.
+    pub fn param(&mut self, name: impl Into<Arc<str>>, value: ArrayView2<'_, Real>) -> Var {
+        let value = self.pool.copy_of(value);
+        let rg = self.grad_enabled;
+        let v = self.push_leaf(value, "param", rg);
+        self.nodes[v.index()].name = Some(name.into());
+        v
+    }
+
+    fn push_leaf(&mut self, value: Mat, kind: &'static str, requires_grad: bool) -> Var {
+        self.check_finite(&value, kind);
+        self.nodes.push(Node {
+            value,
+            op: Op::Leaf,
+            kind,
+            requires_grad,
+            retain: requires_grad,
+            name: None,
+        });
+        self.grads.push(None);
+        Var((self.nodes.len() - 1) as u32)
+    }
+
+    /// Appends the result of an op. `op` is dropped (stored as a leaf) when no input
+    /// requires a gradient or recording is disabled.
+    pub(crate) fn push(&mut self, value: Mat, op: Op, kind: &'static str) -> Var {
+        self.check_finite(&value, kind);
+        let requires_grad =
+            self.grad_enabled && op.any_parent(|p| self.nodes[p.index()].requires_grad);
+        let op = if requires_grad { op } else { Op::Leaf };
+        self.nodes.push(Node {
+            value,
+            op,
+            kind,
+            requires_grad,
+            retain: false,
+            name: None,
+        });
+        self.grads.push(None);
+        Var((self.nodes.len() - 1) as u32)
+    }
+
+    /// Whether a gradient will flow into `v` (so an op may skip building saved state).
+    pub fn tracks(&self, v: Var) -> bool {
+        self.grad_enabled && self.nodes[v.index()].requires_grad
+    }
+
+    fn check_finite(&self, value: &Mat, kind: &'static str) {
+        if self.anomaly && !value.iter().all(|x| x.is_finite()) {
+            panic!(
+                "ovi-tape anomaly: op `{kind}` produced a non-finite value at node #{} (shape {:?})",
+                self.nodes.len(),
+                value.dim()
+            );
+        }
+    }
+
+    // ---------------------------------------------------------------- inspection
+
+    /// The forward value of a node.
+    pub fn value(&self, v: Var) -> &Mat {
+        &self.node(v).value
+    }
+
+    /// The value of a 1 × 1 node as a number.
+    pub fn scalar_value(&self, v: Var) -> Real {
+        let m = self.value(v);
+        assert!(
+            m.dim() == (1, 1),
+            "ovi-tape: scalar_value of {} which is {:?}",
+            self.describe(v),
+            m.dim()
+        );
+        m[[0, 0]]
+    }
+
+    /// `(rows, cols)` of a node.
+    pub fn shape(&self, v: Var) -> (usize, usize) {
+        self.node(v).value.dim()
+    }
+
+    /// Names a node (for reports, error messages and [`Tape::grad_by_name`]); returns it.
+    pub fn name(&mut self, v: Var, name: impl Into<Arc<str>>) -> Var {
+        self.nodes[v.index()].name = Some(name.into());
+        v
+    }
+
+    /// The name of a node, if it has one.
+    pub fn name_of(&self, v: Var) -> Option<&str> {
+        self.node(v).name.as_deref()
+    }
+
+    /// The most recent node named `name`.
+    pub fn find(&self, name: &str) -> Option<Var> {
+        self.nodes
+            .iter()
+            .rposition(|n| n.name.as_deref() == Some(name))
+            .map(|i| Var(i as u32))
+    }
+
+    /// Asks backward to keep this intermediate node's gradient so it can be read afterwards.
+    pub fn retain_grad(&mut self, v: Var) -> Var {
+        self.nodes[v.index()].retain = true;
+        v
+    }
+
+    /// The gradient of the last backward's loss with respect to `v`, if it was kept
+    /// (parameters, variables and retained nodes) and reached by the loss.
+    pub fn grad(&self, v: Var) -> Option<&Mat> {
+        self.grads.get(v.index()).and_then(Option::as_ref)
+    }
+
+    /// The gradient of the most recent node named `name` (see [`Tape::grad`]).
+    pub fn grad_by_name(&self, name: &str) -> Option<&Mat> {
+        self.find(name).and_then(|v| self.grad(v))
+    }
+
+    /// Every named parameter leaf with its gradient (zero-shaped entries are skipped).
+    pub fn param_grads(&self) -> impl Iterator<Item = (&str, &Mat)> + '_ {
+        self.nodes.iter().zip(&self.grads).filter_map(|(n, g)| {
+            match (n.kind, n.name.as_deref(), g.as_ref()) {
+                ("param", Some(name), Some(g)) => Some((name, g)),
+                _ => None,
+            }
+        })
+    }
+
+    /// The op name of a node (`"matmul"`, `"relu"`, `"param"`, ...).
+    pub fn op_name(&self, v: Var) -> &'static str {
+        self.node(v).kind
+    }
+
+    pub(crate) fn node(&self, v: Var) -> &Node {
+        self.nodes.get(v.index()).unwrap_or_else(|| {
+            panic!(
+                "ovi-tape: node #{} does not exist (the tape has {} nodes; was it cleared?)",
+                v.index(),
+                self.nodes.len()
+            )
+        })
+    }
+
+    /// `node #3 'fc1.weight' (param, 64×97)` for error messages.
+    pub fn describe(&self, v: Var) -> String {
+        let n = self.node(v);
+        let (r, c) = n.value.dim();
+        match &n.name {
+            Some(name) => format!("node #{} '{}' ({}, {}×{})", v.0, name, n.kind, r, c),
+            None => format!("node #{} ({}, {}×{})", v.0, n.kind, r, c),
+        }
+    }
+
+    /// A zero matrix from the tape's recycled storage (for ops defined outside this crate).
+    pub fn zeros(&mut self, rows: usize, cols: usize) -> Mat {
+        self.pool.zeros(rows, cols)
+    }
+}
+
+/// Values on the tape are always in standard (row-major, contiguous) layout, which lets
+/// every kernel work on plain slices.
+fn standard(m: Mat) -> Mat {
+    if m.is_standard_layout() {
+        m
+    } else {
+        m.as_standard_layout().into_owned()
+    }
+}
