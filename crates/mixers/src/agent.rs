@@ -1,0 +1,105 @@
+//! The per-agent utility network of pymarl, `Qᵢ(τᵢ, ·)` (algorithms.md §1):
+//! `x = ReLU(fc1(input))`, `h' = GRUCell(x, h)`, `Q = fc2(h')`, parameters shared by all
+//! agents (the agent id is part of the input).
+
+use crate::infer::{expect_shape, linear};
+use crate::ShapeError;
+use ndarray::ArrayView2;
+use ovi_nn::{init::NnRng, Bound, GruCell, Linear, ParamStore};
+use ovi_tape::{Mat, Real, Tape, Var};
+
+/// The recurrent agent network (`fc1`, `rnn`, `fc2`).
+#[derive(Clone, Debug)]
+pub struct RnnAgent {
+    /// `fc1: in → H`.
+    pub fc1: Linear,
+    /// `rnn: GRUCell(H, H)`.
+    pub rnn: GruCell,
+    /// `fc2: H → |A|`.
+    pub fc2: Linear,
+}
+
+impl RnnAgent {
+    /// Registers an agent network under `prefix` (`agent` → `agent.fc1.weight`, …).
+    pub fn new(
+        store: &mut ParamStore,
+        prefix: &str,
+        in_dim: usize,
+        hidden: usize,
+        n_actions: usize,
+        rng: &mut NnRng,
+    ) -> Self {
+        let fc1 = Linear::new(store, &format!("{prefix}.fc1"), in_dim, hidden, true, rng);
+        let rnn = GruCell::new(store, &format!("{prefix}.rnn"), hidden, hidden, rng);
+        let fc2 = Linear::new(
+            store,
+            &format!("{prefix}.fc2"),
+            hidden,
+            n_actions,
+            true,
+            rng,
+        );
+        RnnAgent { fc1, rnn, fc2 }
+    }
+
+    /// Rebuilds from weights in `store`, inferring input, hidden and action widths.
+    pub fn from_store(store: &ParamStore, prefix: &str) -> Result<Self, ShapeError> {
+        let fc1 = linear(store, &format!("{prefix}.fc1"))?;
+        let h = fc1.out_dim;
+        let fc2 = linear(store, &format!("{prefix}.fc2"))?;
+        expect_shape(store, &format!("{prefix}.fc2.weight"), &[fc2.out_dim, h])?;
+        let r = format!("{prefix}.rnn");
+        expect_shape(store, &format!("{r}.weight_ih"), &[3 * h, h])?;
+        expect_shape(store, &format!("{r}.weight_hh"), &[3 * h, h])?;
+        expect_shape(store, &format!("{r}.bias_ih"), &[3 * h])?;
+        expect_shape(store, &format!("{r}.bias_hh"), &[3 * h])?;
+        let id = |n: &str| store.id(&format!("{r}.{n}")).expect("checked");
+        let rnn = GruCell {
+            weight_ih: id("weight_ih"),
+            weight_hh: id("weight_hh"),
+            bias_ih: id("bias_ih"),
+            bias_hh: id("bias_hh"),
+            in_dim: h,
+            hidden: h,
+        };
+        Ok(RnnAgent { fc1, rnn, fc2 })
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.fc1.in_dim
+    }
+
+    /// Hidden width `H`.
+    pub fn hidden(&self) -> usize {
+        self.rnn.hidden
+    }
+
+    /// Number of actions `|A|`.
+    pub fn n_actions(&self) -> usize {
+        self.fc2.out_dim
+    }
+
+    /// One step on the tape: `(Q: rows × |A|, h': rows × H)`.
+    #[must_use = "returns (q, h')"]
+    pub fn forward(&self, t: &mut Tape, p: &Bound, inputs: Var, h: Var) -> (Var, Var) {
+        let x = self.fc1.forward(t, p, inputs);
+        let x = t.relu(x);
+        let h2 = self.rnn.forward(t, p, x, h);
+        (self.fc2.forward(t, p, h2), h2)
+    }
+
+    /// One step without a tape (acting): `(Q, h')`.
+    #[must_use = "returns (q, h')"]
+    pub fn infer(
+        &self,
+        s: &ParamStore,
+        inputs: ArrayView2<'_, Real>,
+        h: ArrayView2<'_, Real>,
+    ) -> (Mat, Mat) {
+        let mut x = self.fc1.infer(s, inputs);
+        x.mapv_inplace(|v| v.max(0.0));
+        let h2 = self.rnn.infer(s, x.view(), h);
+        (self.fc2.infer(s, h2.view()), h2)
+    }
+}
