@@ -100,7 +100,12 @@ impl ConfigError {
         match self {
             ConfigError::Invalid { key, .. } => Some(key),
             ConfigError::UnknownEnv { .. } => Some("env"),
-            _ => None,
+            // Deserialisation messages of an `[env]` table start a line with `env…: `.
+            ConfigError::Parse { message, .. } => message.lines().find_map(|l| {
+                let (key, _) = l.split_once(": ")?;
+                (key == "env" || key.starts_with("env.")).then_some(key)
+            }),
+            ConfigError::Io { .. } => None,
         }
     }
 }

@@ -1,12 +1,120 @@
-//! `ovi rollout` (not yet implemented).
+//! `ovi rollout`: run an environment with a fixed policy and print return statistics.
+//!
+//! ```text
+//! ovi rollout --env pred-prey --policy random --episodes 100 --seed 0
+//! ovi rollout --env my-game.toml --episodes 1000
+//! ```
+//!
+//! `--env` is a preset name (`matrix-ovi`, `matrix-qtran`, `pred-prey`) or the path of a
+//! TOML file with one `[env]` table. The result is one JSON object on stdout: mean and
+//! standard error of the return, mean episode length and, for predator–prey, the mean
+//! numbers of captures and mis-captures (lone catches punished by the mis-capture reward).
+
+use ovi_envs::{rollout, EnvConfig, RandomPolicy, RolloutSummary};
+use serde::Serialize;
 
 use crate::CliError;
 
+/// The policies `ovi rollout` can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyKind {
+    /// Uniform over each agent's available actions, seeded by `--seed`.
+    Random,
+}
+
 /// Arguments of `ovi rollout`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Environment: a preset name (matrix-ovi, matrix-qtran, pred-prey) or a TOML file
+    /// with an `[env]` table.
+    #[arg(long)]
+    pub env: String,
+    /// The policy to run.
+    #[arg(long, value_enum, default_value_t = PolicyKind::Random)]
+    pub policy: PolicyKind,
+    /// Number of episodes (at least 1).
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Seed of the environment episodes and of the policy.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
 
-/// Runs `ovi rollout`.
-pub fn run(_args: Args) -> Result<(), CliError> {
-    Err(CliError::input("`ovi rollout` is not implemented yet"))
+/// The JSON object printed by `ovi rollout`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    /// The `--env` argument as given.
+    pub env: String,
+    /// The environment's `kind` (`matrix` or `pred_prey`).
+    pub kind: &'static str,
+    /// The policy run.
+    pub policy: &'static str,
+    /// The `--seed` argument.
+    pub seed: u64,
+    /// Number of episodes run.
+    pub episodes: usize,
+    /// Mean undiscounted return.
+    pub return_mean: f64,
+    /// Standard error of the mean return (`null` for a single episode).
+    pub return_stderr: Option<f64>,
+    /// Largest return seen.
+    pub return_max: f64,
+    /// Mean episode length in steps.
+    pub episode_length_mean: f64,
+    /// Fraction of episodes cut by the time limit.
+    pub truncated_fraction: f64,
+    /// Predator–prey only: mean captures per episode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub captures_mean: Option<f64>,
+    /// Predator–prey only: mean mis-captures (punished lone catches) per episode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mis_captures_mean: Option<f64>,
+}
+
+/// The policy's seed, kept apart from the episode seeds derived from the same `--seed`.
+const POLICY_SEED_SALT: u64 = 0x706f_6c69_6379; // "policy"
+
+/// Runs the rollout described by `args` and returns its statistics.
+///
+/// # Errors
+/// [`CliError::Input`] (exit status 2) for an unknown preset, an unreadable or invalid env
+/// config (the message names the key) or `--episodes 0`.
+pub fn report(args: &Args) -> Result<Report, CliError> {
+    if args.episodes == 0 {
+        return Err(CliError::input("--episodes: expected at least 1, found 0"));
+    }
+    let config = EnvConfig::resolve(&args.env).map_err(CliError::input)?;
+    let mut env = config.build().map_err(CliError::input)?;
+    let mut policy = match args.policy {
+        PolicyKind::Random => RandomPolicy::new(args.seed ^ POLICY_SEED_SALT),
+    };
+    let summary: RolloutSummary = rollout(env.as_mut(), &mut policy, args.episodes, args.seed)
+        .map_err(|e| CliError::Other(anyhow::anyhow!("rollout failed: {e}")))?;
+    let is_pred_prey = matches!(config, EnvConfig::PredPrey(_));
+    Ok(Report {
+        env: args.env.clone(),
+        kind: config.kind(),
+        policy: "random",
+        seed: args.seed,
+        episodes: summary.episodes,
+        return_mean: summary.return_mean,
+        return_stderr: summary.return_stderr,
+        return_max: summary.return_max,
+        episode_length_mean: summary.episode_length_mean,
+        truncated_fraction: summary.truncated_fraction,
+        captures_mean: is_pred_prey.then_some(summary.captures_mean),
+        mis_captures_mean: is_pred_prey.then_some(summary.mis_captures_mean),
+    })
+}
+
+/// Runs `ovi rollout`: prints the [`Report`] as JSON on stdout.
+///
+/// # Errors
+/// As [`report`].
+pub fn run(args: Args) -> Result<(), CliError> {
+    let report = report(&args)?;
+    let json = serde_json::to_string_pretty(&report)
+        .map_err(|e| CliError::Other(anyhow::anyhow!("cannot serialise the report: {e}")))?;
+    println!("{json}");
+    Ok(())
 }
