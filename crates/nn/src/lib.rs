@@ -22,17 +22,42 @@
 //! // The tape-free forward agrees with the tape's.
 //! let v2 = mlp.infer(&store, Mat::ones((4, 5)).view());
 //! assert!((&v2 - t.value(v)).iter().all(|d| d.abs() < 1e-5));
+//!
+//! // Clip the global norm at 10 (log the pre-clip norm), then one RMSprop step.
+//! let mut grads = grads;
+//! let _norm = ovi_nn::clip_grad_norm(&mut grads, 10.0);
+//! let mut opt = ovi_nn::Optimizer::from(ovi_nn::RmsProp::default());
+//! opt.step(&mut store, &grads);
+//! assert_eq!(opt.steps(), 1);
 //! ```
+//!
+//! # Where things are
+//! - [`Linear`], [`Mlp`], [`GruCell`]: layers with a tape `forward` and a tape-free `infer`.
+//! - [`ParamStore`], [`Bound`], [`Grads`]: parameters under PyTorch names, their tape
+//!   handles, their gradients; hard and soft target updates.
+//! - [`init`]: PyTorch's default initialisation from a seeded RNG.
+//! - [`optim`]: [`RmsProp`] and [`Adam`] with PyTorch's exact rules; [`clip_grad_norm`].
+//! - [`checkpoint`]: safetensors files, atomic writes, strict loading with every mismatch
+//!   reported.
+//!
+//! The long-form explanation (derivations, pitfalls) is `docs/02-layers.md`; the runnable
+//! example is `cargo run -p ovi-nn --example 02-layers`.
 #![warn(missing_docs)]
 #![doc(test(attr(deny(warnings))))]
 
+pub mod checkpoint;
+mod clip;
 mod gru;
 pub mod init;
 mod linear;
 mod mlp;
+pub mod optim;
 mod store;
 
+pub use checkpoint::{load_into, save_params, CheckpointError};
+pub use clip::clip_grad_norm;
 pub use gru::GruCell;
 pub use linear::Linear;
 pub use mlp::Mlp;
+pub use optim::{Adam, Optimizer, OptimizerKind, RmsProp};
 pub use store::{Bound, Grads, Param, ParamId, ParamStore};

@@ -184,6 +184,32 @@ impl Bound {
     pub fn var(&self, id: ParamId) -> Var {
         self.vars[id.0]
     }
+
+    /// A binding from nodes you made yourself, one per parameter in store order.
+    ///
+    /// This lets a layer's parameters be any tape node, not just a leaf from
+    /// [`ParamStore::bind`]: in a gradient check they are the checked variables, so the
+    /// layer's forward is differentiated with respect to its weights.
+    ///
+    /// ```
+    /// use ovi_nn::{init, Bound, Linear, ParamStore};
+    /// use ovi_tape::{gradcheck, Mat};
+    /// let mut store = ParamStore::new();
+    /// let fc = Linear::new(&mut store, "fc", 3, 2, true, &mut init::rng(0));
+    /// let x = Mat::from_elem((4, 3), 0.5);
+    /// let mut inputs = vec![x];
+    /// inputs.extend(store.iter().map(|(_, p)| p.value.clone()));
+    /// gradcheck(&inputs, |t, v| fc.forward(t, &Bound::from_vars(v[1..].to_vec()), v[0]))
+    ///     .assert_passed();
+    /// ```
+    pub fn from_vars(vars: Vec<Var>) -> Self {
+        Bound { vars }
+    }
+
+    /// The nodes, indexed by [`ParamId`].
+    pub fn vars(&self) -> &[Var] {
+        &self.vars
+    }
 }
 
 /// One gradient per parameter, in store order.
@@ -194,6 +220,32 @@ impl Grads {
     /// The gradient of one parameter.
     pub fn get(&self, id: ParamId) -> &Mat {
         &self.0[id.0]
+    }
+
+    /// Zero gradients shaped like every parameter of `store`.
+    pub fn zeros_like(store: &ParamStore) -> Self {
+        Grads(
+            store
+                .params
+                .iter()
+                .map(|p| Mat::zeros(p.value.dim()))
+                .collect(),
+        )
+    }
+
+    /// Number of gradient tensors.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether there is no gradient tensor.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The gradient of one parameter, mutably.
+    pub fn get_mut(&mut self, id: ParamId) -> &mut Mat {
+        &mut self.0[id.0]
     }
 
     /// The global L2 norm `‖g‖ = √(Σ g²)` over all parameters.
