@@ -55,7 +55,7 @@ impl CentralQ {
         let pn = format!("{prefix}.net");
         let net = mlp(store, &pn)?;
         expect_out(&net, &pn, 1)?;
-        let n = net.in_dim().checked_sub(s).unwrap_or(0);
+        let n = net.in_dim().saturating_sub(s);
         expect_in(&net, &pn, s + n.max(1))?;
         Ok(CentralQ {
             net,
