@@ -1,1 +1,35 @@
-//! Placeholder; see the crate description.
+//! `ovi-algo`: the learners and the machinery around them — replay, the runner, configs,
+//! presets, training runs with metrics and checkpoints.
+//!
+//! # A tour: one QMIX-OVI update on the paper's matrix game
+//! ```
+//! use ovi_algo::{batch::Batch, config::Algo, presets, runner, seeds, Learner};
+//! let cfg = presets::config("matrix-ovi/qmix-ovi").unwrap();
+//! assert_eq!(cfg.learner.algo, Algo::QmixOvi);
+//! let mut env = cfg.env.build().unwrap();
+//! let mut learner = Learner::new(&cfg.learner, env.spec(), &mut seeds::rng(0, seeds::Stream::Init, 0));
+//! let mut rng = seeds::rng(0, seeds::Stream::Explore, 0);
+//! let episodes: Vec<_> = (0..4)
+//!     .map(|k| runner::run_episode(env.as_mut(), &mut learner.actor(), k, 1.0, &mut rng).unwrap().0)
+//!     .collect();
+//! let batch = Batch::from_episodes(&episodes.iter().collect::<Vec<_>>(), env.spec());
+//! let report = learner.train(&batch, 4).unwrap();
+//! assert_eq!(report.terms[0].0, "loss");
+//! assert!(report.terms.iter().any(|(name, _)| *name == "loss_g"));
+//! ```
+#![warn(missing_docs)]
+#![doc(test(attr(deny(warnings))))]
+
+pub mod batch;
+pub mod buffer;
+pub mod config;
+pub mod error;
+pub mod learner;
+pub mod overrides;
+pub mod presets;
+pub mod runner;
+pub mod seeds;
+
+pub use config::Config;
+pub use error::ConfigError;
+pub use learner::{Learner, TrainReport};

@@ -1,0 +1,46 @@
+//! Errors of configs, checkpoints and training runs.
+
+/// A configuration is unusable. Every variant names what is wrong; `key` is the dotted key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML does not parse.
+    #[error("{origin}: {message}")]
+    Syntax {
+        /// Where the text came from.
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A key has a wrong, unknown or out-of-range value.
+    #[error("{}{message}", if key.is_empty() { String::new() } else { format!("{key}: ") })]
+    Invalid {
+        /// The dotted key (`learner.beta`), empty for the top level.
+        key: String,
+        /// What was expected and found.
+        message: String,
+    },
+    /// An unknown preset name.
+    #[error("unknown preset `{0}` (see `ovi presets`)")]
+    UnknownPreset(String),
+    /// A `--set` override is malformed.
+    #[error("--set {0}")]
+    Override(String),
+    /// The config file cannot be read.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        message: String,
+    },
+}
+
+impl ConfigError {
+    /// The dotted key the error is about, when there is one.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigError::Invalid { key, .. } if !key.is_empty() => Some(key),
+            _ => None,
+        }
+    }
+}
