@@ -104,7 +104,15 @@ impl Batch {
     /// The agents' inputs at step `t`, `B·n × (obs_dim + |A| + n)`:
     /// `[oᵢ, onehot(last action of i) (zeros at t = 0), onehot(i)]` (algorithms.md §1).
     pub fn agent_inputs(&self, t: usize) -> Mat {
-        agent_inputs(&self.obs[t], if t == 0 { None } else { Some(&self.actions[t - 1]) }, self.spec)
+        agent_inputs(
+            &self.obs[t],
+            if t == 0 {
+                None
+            } else {
+                Some(&self.actions[t - 1])
+            },
+            self.spec,
+        )
     }
 
     /// States of steps `range` stacked time-major, `len·B × S`.

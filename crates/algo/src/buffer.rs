@@ -34,7 +34,10 @@ impl Packed {
                     words[k / 64] |= 1 << (k % 64);
                 }
             }
-            Packed::Bits { words, len: data.len() }
+            Packed::Bits {
+                words,
+                len: data.len(),
+            }
         } else {
             Packed::F32(data.to_vec())
         }
@@ -216,7 +219,10 @@ mod tests {
         for r in 0..5 {
             b.push(ep(r as f32));
         }
-        assert_eq!(b.iter().map(|e| e.rewards[0]).collect::<Vec<_>>(), vec![2.0, 3.0, 4.0]);
+        assert_eq!(
+            b.iter().map(|e| e.rewards[0]).collect::<Vec<_>>(),
+            vec![2.0, 3.0, 4.0]
+        );
         let mut rng = crate::seeds::rng(7, crate::seeds::Stream::Sample, 0);
         let mut s: Vec<f32> = b.sample(3, &mut rng).iter().map(|e| e.rewards[0]).collect();
         s.sort_by(f32::total_cmp);

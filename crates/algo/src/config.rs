@@ -268,10 +268,12 @@ impl Config {
     /// Parses a TOML config, naming the key of any bad value. `origin` (a file name or
     /// preset) appears in syntax errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+        let table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                    origin: origin.to_string(),
+                    message: e.to_string(),
+                })?;
         Config::from_table(table)
     }
 
@@ -351,7 +353,10 @@ impl Config {
         if !(l.kl_coef.is_finite() && l.kl_coef >= 0.0) {
             return bad("kl_coef", "a non-negative number", l.kl_coef.to_string());
         }
-        for (k, v) in [("qtran_opt_coef", l.qtran_opt_coef), ("qtran_nopt_coef", l.qtran_nopt_coef)] {
+        for (k, v) in [
+            ("qtran_opt_coef", l.qtran_opt_coef),
+            ("qtran_nopt_coef", l.qtran_nopt_coef),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "a non-negative number", v.to_string());
             }
@@ -368,22 +373,38 @@ impl Config {
         count("joint_embed", l.joint_embed)?;
         count("instructor_hidden", l.instructor_hidden)?;
         if l.batch_size > l.buffer_size {
-            return bad("batch_size", &format!("at most buffer_size = {}", l.buffer_size), l.batch_size.to_string());
+            return bad(
+                "batch_size",
+                &format!("at most buffer_size = {}", l.buffer_size),
+                l.batch_size.to_string(),
+            );
         }
         if l.target_update_interval == 0 {
             return bad("target_update_interval", "a positive integer", "0".into());
         }
         if l.epsilon_anneal_time == 0 {
-            return bad("epsilon_anneal_time", "a positive number of steps", "0".into());
+            return bad(
+                "epsilon_anneal_time",
+                "a positive number of steps",
+                "0".into(),
+            );
         }
         if !matches!(l.hypernet_layers, 1 | 2) {
             return bad("hypernet_layers", "1 or 2", l.hypernet_layers.to_string());
         }
         if !matches!(l.adv_hypernet_layers, 1..=3) {
-            return bad("adv_hypernet_layers", "1, 2 or 3", l.adv_hypernet_layers.to_string());
+            return bad(
+                "adv_hypernet_layers",
+                "1, 2 or 3",
+                l.adv_hypernet_layers.to_string(),
+            );
         }
         if l.algo == Algo::TabularOvi && !matches!(self.env, EnvConfig::Matrix(_)) {
-            return bad("algo", "a deep learner (tabular-ovi needs a matrix game)", "tabular-ovi".into());
+            return bad(
+                "algo",
+                "a deep learner (tabular-ovi needs a matrix game)",
+                "tabular-ovi".into(),
+            );
         }
         let r = &self.run;
         if r.t_max == 0 {

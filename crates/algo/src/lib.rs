@@ -24,11 +24,14 @@ pub mod batch;
 pub mod buffer;
 pub mod config;
 pub mod error;
+pub mod eval;
 pub mod learner;
 pub mod overrides;
 pub mod presets;
+pub mod run;
 pub mod runner;
 pub mod seeds;
+pub mod tabular;
 
 pub use config::Config;
 pub use error::ConfigError;

@@ -27,7 +27,11 @@ pub fn apply(table: &mut toml::Table, assignment: &str) -> Result<(), ConfigErro
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         cur = match entry {
             toml::Value::Table(t) => t,
-            _ => return Err(ConfigError::Override(format!("`{key}`: `{path}` is not a table"))),
+            _ => {
+                return Err(ConfigError::Override(format!(
+                    "`{key}`: `{path}` is not a table"
+                )))
+            }
         };
         path.push('.');
     }

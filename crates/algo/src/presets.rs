@@ -17,23 +17,74 @@ const BASES: &[(&str, &str)] = &[
 
 /// `(ENV/ALGO, algorithm TOML)`.
 const ALGOS: &[(&str, &str)] = &[
-    ("matrix-ovi/vdn", include_str!("../presets/matrix-ovi/vdn.toml")),
-    ("matrix-ovi/qmix", include_str!("../presets/matrix-ovi/qmix.toml")),
-    ("matrix-ovi/qplex", include_str!("../presets/matrix-ovi/qplex.toml")),
-    ("matrix-ovi/cw-qmix", include_str!("../presets/matrix-ovi/cw-qmix.toml")),
-    ("matrix-ovi/ow-qmix", include_str!("../presets/matrix-ovi/ow-qmix.toml")),
-    ("matrix-ovi/qtran", include_str!("../presets/matrix-ovi/qtran.toml")),
-    ("matrix-ovi/qmix-ovi", include_str!("../presets/matrix-ovi/qmix-ovi.toml")),
-    ("matrix-ovi/qplex-ovi", include_str!("../presets/matrix-ovi/qplex-ovi.toml")),
-    ("matrix-ovi/tabular-ovi", include_str!("../presets/matrix-ovi/tabular-ovi.toml")),
-    ("pred-prey/vdn", include_str!("../presets/pred-prey/vdn.toml")),
-    ("pred-prey/qmix", include_str!("../presets/pred-prey/qmix.toml")),
-    ("pred-prey/qplex", include_str!("../presets/pred-prey/qplex.toml")),
-    ("pred-prey/cw-qmix", include_str!("../presets/pred-prey/cw-qmix.toml")),
-    ("pred-prey/ow-qmix", include_str!("../presets/pred-prey/ow-qmix.toml")),
-    ("pred-prey/qtran", include_str!("../presets/pred-prey/qtran.toml")),
-    ("pred-prey/qmix-ovi", include_str!("../presets/pred-prey/qmix-ovi.toml")),
-    ("pred-prey/qplex-ovi", include_str!("../presets/pred-prey/qplex-ovi.toml")),
+    (
+        "matrix-ovi/vdn",
+        include_str!("../presets/matrix-ovi/vdn.toml"),
+    ),
+    (
+        "matrix-ovi/qmix",
+        include_str!("../presets/matrix-ovi/qmix.toml"),
+    ),
+    (
+        "matrix-ovi/qplex",
+        include_str!("../presets/matrix-ovi/qplex.toml"),
+    ),
+    (
+        "matrix-ovi/cw-qmix",
+        include_str!("../presets/matrix-ovi/cw-qmix.toml"),
+    ),
+    (
+        "matrix-ovi/ow-qmix",
+        include_str!("../presets/matrix-ovi/ow-qmix.toml"),
+    ),
+    (
+        "matrix-ovi/qtran",
+        include_str!("../presets/matrix-ovi/qtran.toml"),
+    ),
+    (
+        "matrix-ovi/qmix-ovi",
+        include_str!("../presets/matrix-ovi/qmix-ovi.toml"),
+    ),
+    (
+        "matrix-ovi/qplex-ovi",
+        include_str!("../presets/matrix-ovi/qplex-ovi.toml"),
+    ),
+    (
+        "matrix-ovi/tabular-ovi",
+        include_str!("../presets/matrix-ovi/tabular-ovi.toml"),
+    ),
+    (
+        "pred-prey/vdn",
+        include_str!("../presets/pred-prey/vdn.toml"),
+    ),
+    (
+        "pred-prey/qmix",
+        include_str!("../presets/pred-prey/qmix.toml"),
+    ),
+    (
+        "pred-prey/qplex",
+        include_str!("../presets/pred-prey/qplex.toml"),
+    ),
+    (
+        "pred-prey/cw-qmix",
+        include_str!("../presets/pred-prey/cw-qmix.toml"),
+    ),
+    (
+        "pred-prey/ow-qmix",
+        include_str!("../presets/pred-prey/ow-qmix.toml"),
+    ),
+    (
+        "pred-prey/qtran",
+        include_str!("../presets/pred-prey/qtran.toml"),
+    ),
+    (
+        "pred-prey/qmix-ovi",
+        include_str!("../presets/pred-prey/qmix-ovi.toml"),
+    ),
+    (
+        "pred-prey/qplex-ovi",
+        include_str!("../presets/pred-prey/qplex-ovi.toml"),
+    ),
 ];
 
 /// Every preset name, in order.
@@ -48,7 +99,10 @@ pub fn table(name: &str) -> Result<toml::Table, ConfigError> {
         .find(|(n, _)| *n == name)
         .ok_or_else(|| ConfigError::UnknownPreset(name.to_string()))?;
     let env = name.split('/').next().expect("ENV/ALGO");
-    let (_, base) = BASES.iter().find(|(n, _)| *n == env).expect("every preset has a base");
+    let (_, base) = BASES
+        .iter()
+        .find(|(n, _)| *n == env)
+        .expect("every preset has a base");
     let mut table: toml::Table = base.parse().expect("built-in presets parse");
     let over: toml::Table = algo.parse().expect("built-in presets parse");
     merge(&mut table, over);

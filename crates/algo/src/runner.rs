@@ -67,7 +67,11 @@ pub fn run_episode<R: Rng>(
     let mut avail_b = vec![false; n * na];
     let mut last: Option<Vec<usize>> = None;
     let mut joint = vec![0usize; n];
-    let mut record = |env: &dyn Env, obs_f: &mut [f32], avail_b: &mut [bool], obs_rec: &mut Vec<f32>, avail_rec: &mut Vec<f32>| {
+    let mut record = |env: &dyn Env,
+                      obs_f: &mut [f32],
+                      avail_b: &mut [bool],
+                      obs_rec: &mut Vec<f32>,
+                      avail_rec: &mut Vec<f32>| {
         env.all_obs_into(obs_f);
         env.state_into(&mut state_f);
         env.all_avail_actions_into(avail_b);
@@ -112,5 +116,12 @@ pub fn run_episode<R: Rng>(
         rewards,
         terminated,
     };
-    Ok((episode, EpisodeStats { ret, len, info: env.info() }))
+    Ok((
+        episode,
+        EpisodeStats {
+            ret,
+            len,
+            info: env.info(),
+        },
+    ))
 }

@@ -24,6 +24,12 @@ pub struct Cli {
 /// The subcommands of `ovi`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Train a learner into a run directory (or resume one).
+    Train(cmd::train::Args),
+    /// Greedy evaluation of a run's last checkpoint, as JSON (matrix games: learned tables).
+    Eval(cmd::eval::Args),
+    /// List the built-in presets, or print one.
+    Presets(cmd::presets::Args),
     /// Dump a module's forward value and every gradient for comparison with PyTorch.
     Grads(cmd::grads::Args),
     /// Run an environment with a scripted or random policy and print return statistics.
@@ -45,6 +51,9 @@ where
         }
     };
     let result = match cli.command {
+        Command::Train(a) => cmd::train::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Presets(a) => cmd::presets::run(a),
         Command::Grads(a) => cmd::grads::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
     };

@@ -3,8 +3,8 @@
 //! constant; weights such as OVI's ω and wᵢ, and WQMIX's w, are constants too.
 
 use super::step::{
-    chosen, masked_mean, max_stacked, one_hot_rows, one_hot_stacked, td_target, uses_joint_target, TrainReport,
-    Unrolled,
+    chosen, masked_mean, max_stacked, one_hot_rows, one_hot_stacked, td_target, uses_joint_target,
+    TrainReport, Unrolled,
 };
 use super::Learner;
 use crate::batch::{argmax_masked, Batch};
@@ -14,7 +14,13 @@ use ovi_tape::{Mat, Real, Tape, Var};
 
 /// Builds the loss of `learner.algo`; returns the 1 × 1 loss node and the report of its
 /// terms and diagnostics.
-pub(crate) fn assemble(l: &Learner, tape: &mut Tape, p: &Bound, batch: &Batch, u: &Unrolled) -> (Var, TrainReport) {
+pub(crate) fn assemble(
+    l: &Learner,
+    tape: &mut Tape,
+    p: &Bound,
+    batch: &Batch,
+    u: &Unrolled,
+) -> (Var, TrainReport) {
     let (b, n) = (u.b, u.n);
     let gamma = l.cfg.gamma;
     let actions = &batch.actions;
@@ -61,14 +67,22 @@ pub(crate) fn assemble(l: &Learner, tape: &mut Tape, p: &Bound, batch: &Batch, u
     let loss = match l.algo {
         Algo::Vdn | Algo::Qmix | Algo::Qplex => {
             let l_td = masked_mean(tape, td2, u.mask, u.mask_sum);
-            report.terms.push(("loss_td", tape.scalar_value(l_td) as f64));
+            report
+                .terms
+                .push(("loss_td", tape.scalar_value(l_td) as f64));
             l_td
         }
         Algo::CwQmix | Algo::OwQmix => {
             let alpha = l.cfg.w_alpha as Real;
             let w = if l.algo == Algo::OwQmix {
                 // OW-QMIX: full weight where Q_tot under-estimates the target.
-                Mat::from_shape_fn(y.dim(), |(r, _)| if q_tot_v[[r, 0]] < y[[r, 0]] { 1.0 } else { alpha })
+                Mat::from_shape_fn(y.dim(), |(r, _)| {
+                    if q_tot_v[[r, 0]] < y[[r, 0]] {
+                        1.0
+                    } else {
+                        alpha
+                    }
+                })
             } else {
                 // CW-QMIX: full weight on the greedy joint action, or where the target beats
                 // Q*'s value of the greedy joint action.
@@ -82,22 +96,34 @@ pub(crate) fn assemble(l: &Learner, tape: &mut Tape, p: &Bound, batch: &Batch, u
                     }
                 })
             };
-            report.diagnostics.push(("w_one_frac", weight_one_fraction(&w, &batch.mask)));
+            report
+                .diagnostics
+                .push(("w_one_frac", weight_one_fraction(&w, &batch.mask)));
             let wc = tape.constant(w);
             let weighted = tape.mul(td2, wc);
             let l_qmix = masked_mean(tape, weighted, u.mask, u.mask_sum);
             let q_star = l.joint_forward(tape, p, batch, head(&u.qc, u.t), actions, u.s_now);
             let l_central = mse(tape, q_star, y_c, u);
-            report.terms.push(("loss_qmix", tape.scalar_value(l_qmix) as f64));
-            report.terms.push(("loss_central", tape.scalar_value(l_central) as f64));
+            report
+                .terms
+                .push(("loss_qmix", tape.scalar_value(l_qmix) as f64));
+            report
+                .terms
+                .push(("loss_central", tape.scalar_value(l_central) as f64));
             tape.add(l_qmix, l_central)
         }
         Algo::QmixOvi | Algo::QplexOvi => ovi(l, tape, p, batch, u, &y, y_c, td2, &mut report),
         Algo::Qtran | Algo::TabularOvi => unreachable!(),
     };
-    report.terms.insert(0, ("loss", tape.scalar_value(loss) as f64));
-    report.diagnostics.push(("q_tot_mean", masked_value_mean(&q_tot_v, &batch.mask)));
-    report.diagnostics.push(("target_mean", masked_value_mean(&y, &batch.mask)));
+    report
+        .terms
+        .insert(0, ("loss", tape.scalar_value(loss) as f64));
+    report
+        .diagnostics
+        .push(("q_tot_mean", masked_value_mean(&q_tot_v, &batch.mask)));
+    report
+        .diagnostics
+        .push(("target_mean", masked_value_mean(&y, &batch.mask)));
     (loss, report)
 }
 
@@ -134,7 +160,9 @@ fn ovi(
     let y_rep_c = tape.constant(y_rep);
     let delta = tape.sub(y_rep_c, q_i_taken);
     let beta = l.cfg.beta as Real;
-    let w_i = tape.value(delta).mapv(|d| if d >= 0.0 { 1.0 } else { beta });
+    let w_i = tape
+        .value(delta)
+        .mapv(|d| if d >= 0.0 { 1.0 } else { beta });
     let w_c = tape.constant(w_i);
     let mask_rep_c = tape.constant(mask_rep.clone());
     let d2 = tape.square(delta);
@@ -144,7 +172,9 @@ fn ovi(
     // Suggested actions â_t^i = argmax over available actions of Q_I^i(s_t, ·) (Eq. 7's mode).
     let suggested: Vec<Vec<usize>> = (0..t)
         .map(|k| {
-            let rows = q_i_v.slice(ndarray::s![k * b * n..(k + 1) * b * n, ..]).to_owned();
+            let rows = q_i_v
+                .slice(ndarray::s![k * b * n..(k + 1) * b * n, ..])
+                .to_owned();
             argmax_masked(&rows, &batch.avail[k])
         })
         .collect();
@@ -164,13 +194,19 @@ fn ovi(
                 lambda
             }
         });
-        report.diagnostics.push(("omega_one_frac", weight_one_fraction(&omega, &batch.mask)));
+        report
+            .diagnostics
+            .push(("omega_one_frac", weight_one_fraction(&omega, &batch.mask)));
         let omega_c = tape.constant(omega);
         let weighted = tape.mul(td2, omega_c);
         let l_g = masked_mean(tape, weighted, u.mask, u.mask_sum);
-        report.terms.push(("loss_td_jt", tape.scalar_value(l_td_jt) as f64));
+        report
+            .terms
+            .push(("loss_td_jt", tape.scalar_value(l_td_jt) as f64));
         report.terms.push(("loss_g", tape.scalar_value(l_g) as f64));
-        report.terms.push(("loss_opt", tape.scalar_value(l_opt) as f64));
+        report
+            .terms
+            .push(("loss_opt", tape.scalar_value(l_opt) as f64));
         let s = tape.add(l_td_jt, l_g);
         tape.add(s, l_opt)
     } else {
@@ -179,7 +215,9 @@ fn ovi(
         let mut per_t = Vec::with_capacity(t);
         for k in 0..t {
             let avail = &batch.avail[k];
-            let rows = q_i_v.slice(ndarray::s![k * b * n..(k + 1) * b * n, ..]).to_owned();
+            let rows = q_i_v
+                .slice(ndarray::s![k * b * n..(k + 1) * b * n, ..])
+                .to_owned();
             let log_pi_i = tape.constant(log_softmax_values(&rows, avail));
             let log_pi = tape.log_softmax(u.q[k], Some(avail));
             let pi = tape.softmax(u.q[k], Some(avail));
@@ -195,10 +233,16 @@ fn ovi(
         let l_l_scaled = tape.scale(l_l, kl_coef);
         let kl_value = tape.scalar_value(l_l) as f64;
         report.diagnostics.push(("kl_mean", kl_value / n as f64));
-        report.terms.push(("loss_td", tape.scalar_value(l_td) as f64));
-        report.terms.push(("loss_td_jt", tape.scalar_value(l_td_jt) as f64));
+        report
+            .terms
+            .push(("loss_td", tape.scalar_value(l_td) as f64));
+        report
+            .terms
+            .push(("loss_td_jt", tape.scalar_value(l_td_jt) as f64));
         report.terms.push(("loss_l", kl_value));
-        report.terms.push(("loss_opt", tape.scalar_value(l_opt) as f64));
+        report
+            .terms
+            .push(("loss_opt", tape.scalar_value(l_opt) as f64));
         let s1 = tape.add(l_td, l_td_jt);
         let s2 = tape.add(s1, l_l_scaled);
         tape.add(s2, l_opt)
@@ -207,7 +251,13 @@ fn ovi(
 }
 
 /// QTRAN (`qtran_paper`): `L_td + opt·L_opt + nopt·L_nopt` (algorithms.md §2).
-fn qtran(l: &Learner, tape: &mut Tape, p: &Bound, batch: &Batch, u: &Unrolled) -> (Var, TrainReport) {
+fn qtran(
+    l: &Learner,
+    tape: &mut Tape,
+    p: &Bound,
+    batch: &Batch,
+    u: &Unrolled,
+) -> (Var, TrainReport) {
     let (b, n, t) = (u.b, u.n, u.t);
     let na = batch.spec.n_actions;
     let net = l.nets.qtran.as_ref().expect("QTRAN joint");
@@ -263,9 +313,15 @@ fn qtran(l: &Learner, tape: &mut Tape, p: &Bound, batch: &Batch, u: &Unrolled) -
     let s = tape.add(l_td, a);
     let loss = tape.add(s, c);
     report.terms.push(("loss", tape.scalar_value(loss) as f64));
-    report.terms.push(("loss_td", tape.scalar_value(l_td) as f64));
-    report.terms.push(("loss_opt", tape.scalar_value(l_opt) as f64));
-    report.terms.push(("loss_nopt", tape.scalar_value(l_nopt) as f64));
+    report
+        .terms
+        .push(("loss_td", tape.scalar_value(l_td) as f64));
+    report
+        .terms
+        .push(("loss_opt", tape.scalar_value(l_opt) as f64));
+    report
+        .terms
+        .push(("loss_nopt", tape.scalar_value(l_nopt) as f64));
     (loss, report)
 }
 
@@ -277,7 +333,14 @@ fn mse(tape: &mut Tape, x: Var, y: Var, u: &Unrolled) -> Var {
 }
 
 /// The target joint value at per-step actions and `states` (values, `T·B × 1`).
-fn joint_target_at(l: &Learner, tape: &mut Tape, batch: &Batch, u: &Unrolled, actions: &[Vec<usize>], states: Var) -> Mat {
+fn joint_target_at(
+    l: &Learner,
+    tape: &mut Tape,
+    batch: &Batch,
+    u: &Unrolled,
+    actions: &[Vec<usize>],
+    states: Var,
+) -> Mat {
     let prev = tape.set_grad_enabled(false);
     let tp = l.target.bind(tape);
     let v = l.joint_forward(tape, &tp, batch, head(&u.tqc, u.t), actions, states);
@@ -316,13 +379,23 @@ fn weight_one_fraction(w: &Mat, mask: &Mat) -> f64 {
 }
 
 fn masked_value_mean(x: &Mat, mask: &Mat) -> f64 {
-    let s: f64 = x.iter().zip(mask.iter()).map(|(&x, &m)| (x * m) as f64).sum();
+    let s: f64 = x
+        .iter()
+        .zip(mask.iter())
+        .map(|(&x, &m)| (x * m) as f64)
+        .sum();
     s / (mask.sum() as f64).max(1.0)
 }
 
 /// Fraction of real agent-steps on which the instructor's suggestion equals the agent's
 /// greedy action.
-fn agreement(suggested: &[Vec<usize>], greedy: &[Vec<usize>], mask: &Mat, b: usize, n: usize) -> f64 {
+fn agreement(
+    suggested: &[Vec<usize>],
+    greedy: &[Vec<usize>],
+    mask: &Mat,
+    b: usize,
+    n: usize,
+) -> f64 {
     let (mut same, mut total) = (0usize, 0usize);
     for (k, (s, g)) in suggested.iter().zip(greedy).enumerate() {
         for r in 0..b * n {
@@ -376,7 +449,10 @@ fn log_softmax_values(x: &Mat, avail: &ndarray::Array2<bool>) -> Mat {
             .filter(|&j| avail[[r, j]])
             .map(|j| x[[r, j]])
             .fold(Real::NEG_INFINITY, Real::max);
-        let z: Real = (0..x.ncols()).filter(|&j| avail[[r, j]]).map(|j| (x[[r, j]] - m).exp()).sum();
+        let z: Real = (0..x.ncols())
+            .filter(|&j| avail[[r, j]])
+            .map(|j| (x[[r, j]] - m).exp())
+            .sum();
         let lz = z.ln() + m;
         for j in 0..x.ncols() {
             if avail[[r, j]] {

@@ -13,7 +13,7 @@
 //! trained by one optimiser; the target networks are a second store with the same names.
 
 mod losses;
-mod step;
+pub mod step;
 
 pub use step::TrainReport;
 
@@ -21,7 +21,8 @@ use crate::config::{Algo, InstructorInput, JointKind, LearnerConfig, OptimizerKi
 use crate::runner::Actor;
 use ovi_envs::EnvSpec;
 use ovi_mixers::{
-    CentralQ, Instructor, JointMlp, QMixer, QmixConfig, QplexConfig, QplexMixer, QtranJoint, RnnAgent,
+    CentralQ, Instructor, JointMlp, QMixer, QmixConfig, QplexConfig, QplexMixer, QtranJoint,
+    RnnAgent,
 };
 use ovi_nn::optim::{Adam, Optimizer, RmsProp};
 use ovi_nn::{init::NnRng, ParamStore};
@@ -133,7 +134,15 @@ impl Learner {
             Algo::CwQmix | Algo::OwQmix => Some(central(&mut s, rng)),
             Algo::QmixOvi | Algo::QplexOvi => Some(match cfg.joint {
                 JointKind::CentralQ => central(&mut s, rng),
-                JointKind::Mlp => Joint::Mlp(JointMlp::new(&mut s, "joint", sd, n, na, cfg.joint_embed, rng)),
+                JointKind::Mlp => Joint::Mlp(JointMlp::new(
+                    &mut s,
+                    "joint",
+                    sd,
+                    n,
+                    na,
+                    cfg.joint_embed,
+                    rng,
+                )),
             }),
             _ => None,
         };
@@ -141,10 +150,22 @@ impl Learner {
             let inp = instructor_in_dim(cfg.instructor_input, spec);
             Instructor::new(&mut s, "instructor", inp, cfg.instructor_hidden, na, rng)
         });
-        let qtran = (algo == Algo::Qtran)
-            .then(|| QtranJoint::new(&mut s, "mixer", n, na, sd, cfg.agent_hidden, cfg.qtran_embed, rng));
+        let qtran = (algo == Algo::Qtran).then(|| {
+            QtranJoint::new(
+                &mut s,
+                "mixer",
+                n,
+                na,
+                sd,
+                cfg.agent_hidden,
+                cfg.qtran_embed,
+                rng,
+            )
+        });
         let opt = match cfg.optimizer {
-            OptimizerKind::Rmsprop => Optimizer::RmsProp(RmsProp::new(cfg.lr, cfg.rms_alpha, cfg.rms_eps)),
+            OptimizerKind::Rmsprop => {
+                Optimizer::RmsProp(RmsProp::new(cfg.lr, cfg.rms_alpha, cfg.rms_eps))
+            }
             OptimizerKind::Adam => Optimizer::Adam(Adam::new(cfg.lr, 0.9, 0.999, cfg.adam_eps)),
         };
         Learner {

@@ -94,7 +94,10 @@ impl Learner {
         let mut grads = self.params.grads(tape, &p);
         let norm = clip_grad_norm(&mut grads, self.cfg.grad_clip as Real) as f64;
         if !norm.is_finite() {
-            return Err(NonFiniteLoss { term: "grad_norm", value: norm });
+            return Err(NonFiniteLoss {
+                term: "grad_norm",
+                value: norm,
+            });
         }
         self.opt.step(&mut self.params, &grads);
         report.grad_norm = norm;
@@ -105,7 +108,9 @@ impl Learner {
     /// no-grad mode, and the greedy actions.
     fn unroll(&self, tape: &mut Tape, p: &Bound, batch: &Batch) -> Unrolled {
         let (b, t, n) = (batch.b, batch.t, batch.spec.n_agents);
-        let inputs: Vec<Var> = (0..=t).map(|k| tape.constant(batch.agent_inputs(k))).collect();
+        let inputs: Vec<Var> = (0..=t)
+            .map(|k| tape.constant(batch.agent_inputs(k)))
+            .collect();
         let (q, h) = unroll_agent(tape, p, &self.nets.agent, &inputs);
         let qv: Vec<Mat> = q.iter().map(|&v| tape.value(v).clone()).collect();
         let central_agent = match &self.nets.joint {
@@ -120,8 +125,12 @@ impl Learner {
         let tqc = central_agent.map_or_else(Vec::new, |a| unroll_agent(tape, &tp, a, &inputs).0);
         tape.set_grad_enabled(prev);
 
-        let greedy_next = (0..t).map(|k| argmax_masked(&qv[k + 1], &batch.avail[k + 1])).collect();
-        let greedy_now = (0..t).map(|k| argmax_masked(&qv[k], &batch.avail[k])).collect();
+        let greedy_next = (0..t)
+            .map(|k| argmax_masked(&qv[k + 1], &batch.avail[k + 1]))
+            .collect();
+        let greedy_now = (0..t)
+            .map(|k| argmax_masked(&qv[k], &batch.avail[k]))
+            .collect();
         let s_now = tape.constant(batch.states_stacked(0..t));
         let s_next = tape.constant(batch.states_stacked(1..t + 1));
         let mask = tape.constant(batch.mask.clone());
@@ -147,7 +156,14 @@ impl Learner {
 
     /// The factored head `Q_tot` for chosen utilities `qs: T·B × n` (on whichever store
     /// `p` binds), with QPLEX's one-hot actions and per-agent maxima.
-    pub(crate) fn mixer_forward(&self, tape: &mut Tape, p: &Bound, qs: Var, states: Var, qplex: Option<(Var, Var)>) -> Var {
+    pub(crate) fn mixer_forward(
+        &self,
+        tape: &mut Tape,
+        p: &Bound,
+        qs: Var,
+        states: Var,
+        qplex: Option<(Var, Var)>,
+    ) -> Var {
         match &self.nets.mixer {
             Mixer::Vdn => tape.sum_rows(qs),
             Mixer::Qmix(m) => m.forward(tape, p, qs, states),
@@ -186,7 +202,12 @@ impl Learner {
 
 /// Unrolls `agent` over the per-step inputs from a zero hidden state:
 /// `(Q_t, h_t)` for every step.
-pub(crate) fn unroll_agent(tape: &mut Tape, p: &Bound, agent: &RnnAgent, inputs: &[Var]) -> (Vec<Var>, Vec<Var>) {
+pub(crate) fn unroll_agent(
+    tape: &mut Tape,
+    p: &Bound,
+    agent: &RnnAgent,
+    inputs: &[Var],
+) -> (Vec<Var>, Vec<Var>) {
     let rows = tape.shape(inputs[0]).0;
     let mut h = tape.constant(Mat::zeros((rows, agent.hidden())));
     let mut qs = Vec::with_capacity(inputs.len());
@@ -202,7 +223,13 @@ pub(crate) fn unroll_agent(tape: &mut Tape, p: &Bound, agent: &RnnAgent, inputs:
 
 /// `Qᵢ(τᵢ, aᵢ)` stacked time-major, `len·B × n`, for per-step utilities `qs[k]` (rows
 /// `b·n + i`) and actions `actions[k]`.
-pub(crate) fn chosen(tape: &mut Tape, qs: &[Var], actions: &[Vec<usize>], b: usize, n: usize) -> Var {
+pub(crate) fn chosen(
+    tape: &mut Tape,
+    qs: &[Var],
+    actions: &[Vec<usize>],
+    b: usize,
+    n: usize,
+) -> Var {
     let per_t: Vec<Var> = qs
         .iter()
         .zip(actions)
@@ -262,5 +289,8 @@ pub(crate) fn td_target(batch: &Batch, gamma: f64, next: &Mat) -> Mat {
 
 /// Whether an algorithm's loss needs the target of the joint value (not the mixer's).
 pub(crate) fn uses_joint_target(algo: Algo) -> bool {
-    matches!(algo, Algo::CwQmix | Algo::OwQmix | Algo::QmixOvi | Algo::QplexOvi)
+    matches!(
+        algo,
+        Algo::CwQmix | Algo::OwQmix | Algo::QmixOvi | Algo::QplexOvi
+    )
 }

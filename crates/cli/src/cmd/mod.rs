@@ -1,4 +1,7 @@
 //! One module per subcommand.
 
+pub mod eval;
 pub mod grads;
+pub mod presets;
 pub mod rollout;
+pub mod train;

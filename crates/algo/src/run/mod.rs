@@ -1,0 +1,398 @@
+//! A training run (architecture.md, "Data flow"): collect an episode, store it, take one
+//! gradient step, and every `test_interval` steps run greedy test episodes, write a
+//! metrics line and, every `checkpoint_interval`, a checkpoint.
+//!
+//! A run directory holds `config.toml` (resolved), `metrics.jsonl` and `checkpoint/`.
+//! Every random stream is derived from the seed and a counter ([`crate::seeds`]), and
+//! checkpoints are written only right after a metrics line, so a resumed run continues
+//! exactly as the uninterrupted one: same seed and config, byte-identical `metrics.jsonl`.
+
+mod buffer_io;
+mod checkpoint;
+mod learner_any;
+mod metrics;
+
+pub use checkpoint::{load_checkpoint, RunState, CHECKPOINT_DIR};
+pub use learner_any::AnyLearner;
+
+use crate::batch::Batch;
+use crate::buffer::ReplayBuffer;
+use crate::config::Config;
+use crate::error::ConfigError;
+use crate::runner::{run_episode, EpisodeStats, EpsilonSchedule};
+use crate::seeds::{self, Stream};
+use metrics::Accumulator;
+use ovi_envs::{Env, EnvConfig, EnvError};
+use ovi_nn::CheckpointError;
+use serde_json::{Map, Value};
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Why a run stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The config is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The run directory exists and `force` was not given.
+    #[error("run directory {0} already exists and is not empty (pass --force to overwrite)")]
+    Exists(PathBuf),
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A file of the run directory is unreadable or malformed.
+    #[error("{path}: {message}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An I/O error.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A loss became NaN or infinite; the last checkpoint is intact.
+    #[error("non-finite loss at update {update} (t_env {t_env}): `{term}` = {value}; the last checkpoint is intact")]
+    NonFinite {
+        /// The update number.
+        update: u64,
+        /// Environment steps so far.
+        t_env: u64,
+        /// The loss term.
+        term: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The environment refused an action (a bug).
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+impl RunError {
+    /// Whether the error is the user's input (exit status 2).
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            RunError::Config(_) | RunError::Exists(_) | RunError::Corrupt { .. }
+        ) || matches!(self, RunError::Checkpoint(e) if !matches!(e, CheckpointError::Io { .. }))
+    }
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Progress of a run, for a progress bar.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Environment steps so far.
+    pub t_env: u64,
+    /// The run's length.
+    pub t_max: u64,
+    /// The last test return, if any.
+    pub test_return: Option<f64>,
+}
+
+/// The end of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSummary {
+    /// Environment steps.
+    pub t_env: u64,
+    /// Training episodes.
+    pub episodes: u64,
+    /// Updates.
+    pub updates: u64,
+    /// The last test return.
+    pub final_test_return: f64,
+}
+
+/// Creates `dir` for a new run of `cfg` (refusing a non-empty one unless `force`) and writes
+/// the resolved `config.toml`.
+pub fn create_run_dir(cfg: &Config, dir: &Path, force: bool) -> Result<(), RunError> {
+    if dir.exists() {
+        let non_empty = fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
+        if non_empty && !force {
+            return Err(RunError::Exists(dir.to_path_buf()));
+        }
+        if non_empty {
+            fs::remove_dir_all(dir).map_err(io_err(dir))?;
+        }
+    }
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let path = dir.join("config.toml");
+    ovi_nn::checkpoint::write_atomic(&path, cfg.to_toml_string().as_bytes())?;
+    Ok(())
+}
+
+/// Reads a run directory's `config.toml`.
+pub fn read_run_config(dir: &Path) -> Result<Config, RunError> {
+    let path = dir.join("config.toml");
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    Ok(Config::from_toml_str(&text, &path.display().to_string())?)
+}
+
+/// A run in progress: its config, learner, buffer, counters and files.
+pub struct Run {
+    /// The config.
+    pub cfg: Config,
+    /// The learner.
+    pub learner: AnyLearner,
+    /// The replay buffer.
+    pub buffer: ReplayBuffer,
+    /// The counters.
+    pub state: RunState,
+    dir: PathBuf,
+    env: Box<dyn Env>,
+    test_env: Box<dyn Env>,
+    acc: Accumulator,
+    last_test_return: f64,
+}
+
+impl Run {
+    /// A fresh run of `cfg` in the (already created) directory `dir`.
+    pub fn start(cfg: Config, dir: &Path) -> Result<Run, RunError> {
+        let env = build_env(&cfg.env)?;
+        let test_env = build_env(&cfg.env)?;
+        let learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
+        let metrics = dir.join("metrics.jsonl");
+        File::create(&metrics).map_err(io_err(&metrics))?;
+        Ok(Run {
+            buffer: ReplayBuffer::new(cfg.learner.buffer_size),
+            learner,
+            state: RunState::default(),
+            dir: dir.to_path_buf(),
+            env,
+            test_env,
+            acc: Accumulator::default(),
+            last_test_return: f64::NAN,
+            cfg,
+        })
+    }
+
+    /// Reopens the run in `dir` at its last checkpoint; `metrics.jsonl` is cut back to what
+    /// it held then.
+    pub fn resume(dir: &Path) -> Result<Run, RunError> {
+        let cfg = read_run_config(dir)?;
+        let mut run = Run::start_without_files(cfg, dir)?;
+        let (state, buffer) = load_checkpoint(dir, &mut run.learner)?;
+        let metrics = dir.join("metrics.jsonl");
+        let f = OpenOptions::new()
+            .write(true)
+            .open(&metrics)
+            .map_err(io_err(&metrics))?;
+        let len = f.metadata().map_err(io_err(&metrics))?.len();
+        if len < state.metrics_bytes {
+            return Err(RunError::Corrupt {
+                path: metrics,
+                message: format!(
+                    "{len} bytes, but the checkpoint was taken at {} bytes",
+                    state.metrics_bytes
+                ),
+            });
+        }
+        f.set_len(state.metrics_bytes).map_err(io_err(&metrics))?;
+        run.buffer = buffer;
+        run.last_test_return = state.last_test_return;
+        run.state = state;
+        Ok(run)
+    }
+
+    fn start_without_files(cfg: Config, dir: &Path) -> Result<Run, RunError> {
+        let env = build_env(&cfg.env)?;
+        let test_env = build_env(&cfg.env)?;
+        let learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
+        Ok(Run {
+            buffer: ReplayBuffer::new(cfg.learner.buffer_size),
+            learner,
+            state: RunState::default(),
+            dir: dir.to_path_buf(),
+            env,
+            test_env,
+            acc: Accumulator::default(),
+            last_test_return: f64::NAN,
+            cfg,
+        })
+    }
+
+    /// Whether the run has reached `t_max`.
+    pub fn finished(&self) -> bool {
+        self.state.t_env >= self.cfg.run.t_max && self.state.last_test_t == self.state.t_env
+    }
+
+    fn schedule(&self) -> EpsilonSchedule {
+        let l = &self.cfg.learner;
+        EpsilonSchedule {
+            start: l.epsilon_start,
+            finish: l.epsilon_finish,
+            anneal_time: l.epsilon_anneal_time,
+        }
+    }
+
+    /// Runs to `t_max`, calling `progress` after every episode.
+    pub fn run_to_end(
+        &mut self,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<RunSummary, RunError> {
+        if self.state.t_env == 0 && self.state.episode == 0 && self.state.metrics_bytes == 0 {
+            self.log_point()?;
+        }
+        while !self.finished() {
+            self.step()?;
+            progress(Progress {
+                t_env: self.state.t_env,
+                t_max: self.cfg.run.t_max,
+                test_return: self
+                    .last_test_return
+                    .is_finite()
+                    .then_some(self.last_test_return),
+            });
+        }
+        Ok(RunSummary {
+            t_env: self.state.t_env,
+            episodes: self.state.episode,
+            updates: self.state.updates,
+            final_test_return: self.last_test_return,
+        })
+    }
+
+    /// One training episode, one update, and a log point / checkpoint when due.
+    pub fn step(&mut self) -> Result<(), RunError> {
+        let seed = self.cfg.seed;
+        let k = self.state.episode;
+        let eps = self.schedule().at(self.state.t_env);
+        let mut rng = seeds::rng(seed, Stream::Explore, k);
+        let (ep, stats) = {
+            let mut actor = self.learner.actor();
+            run_episode(
+                self.env.as_mut(),
+                actor.as_mut(),
+                seeds::derive(seed, Stream::Env, k),
+                eps,
+                &mut rng,
+            )?
+        };
+        self.state.t_env += stats.len as u64;
+        self.state.episode += 1;
+        self.acc.episode(stats.ret);
+        self.buffer.push(ep);
+        let bs = self.cfg.learner.batch_size;
+        if self.buffer.can_sample(bs) {
+            let mut srng = seeds::rng(seed, Stream::Sample, self.state.updates);
+            let episodes = self.buffer.sample(bs, &mut srng);
+            let batch = Batch::from_episodes(&episodes, self.env.spec());
+            let report = self
+                .learner
+                .train(&batch, self.state.episode)
+                .map_err(|e| RunError::NonFinite {
+                    update: self.state.updates,
+                    t_env: self.state.t_env,
+                    term: e.term,
+                    value: e.value,
+                })?;
+            self.state.updates += 1;
+            self.acc.update(&report);
+        }
+        let r = self.cfg.run.clone();
+        if self.state.t_env - self.state.last_test_t >= r.test_interval
+            || self.state.t_env >= r.t_max
+        {
+            self.log_point()?;
+            let ckpt_due = r.checkpoint_interval > 0
+                && self.state.t_env - self.state.last_ckpt_t >= r.checkpoint_interval;
+            if ckpt_due || self.state.t_env >= r.t_max {
+                self.checkpoint()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Greedy test episodes and one metrics line.
+    fn log_point(&mut self) -> Result<(), RunError> {
+        let n = self.cfg.run.test_episodes;
+        let mut tests: Vec<EpisodeStats> = Vec::with_capacity(n);
+        for _ in 0..n {
+            let seed = seeds::derive(self.cfg.seed, Stream::TestEnv, self.state.test_episodes);
+            self.state.test_episodes += 1;
+            let mut actor = self.learner.actor();
+            let mut rng = seeds::rng(0, Stream::Explore, 0); // unused at ε = 0
+            let (_, s) = run_episode(self.test_env.as_mut(), actor.as_mut(), seed, 0.0, &mut rng)?;
+            tests.push(s);
+        }
+        let mean =
+            |f: &dyn Fn(&EpisodeStats) -> f64| tests.iter().map(f).sum::<f64>() / n.max(1) as f64;
+        let test_return = mean(&|s| s.ret);
+        let mut line = Map::new();
+        line.insert("t_env".into(), Value::from(self.state.t_env));
+        line.insert("episode".into(), Value::from(self.state.episode));
+        line.insert("updates".into(), Value::from(self.state.updates));
+        line.insert(
+            "epsilon".into(),
+            Value::from(self.schedule().at(self.state.t_env)),
+        );
+        self.acc.drain_into(&mut line);
+        line.insert("test_return_mean".into(), Value::from(test_return));
+        line.insert(
+            "test_ep_length_mean".into(),
+            Value::from(mean(&|s| s.len as f64)),
+        );
+        if matches!(self.cfg.env, EnvConfig::PredPrey(_)) {
+            line.insert(
+                "test_captures_mean".into(),
+                Value::from(mean(&|s| s.info.captures as f64)),
+            );
+            line.insert(
+                "test_mis_captures_mean".into(),
+                Value::from(mean(&|s| s.info.mis_captures as f64)),
+            );
+        }
+        let path = self.dir.join("metrics.jsonl");
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(io_err(&path))?;
+        let mut text = serde_json::to_string(&Value::Object(line)).expect("json");
+        text.push('\n');
+        f.write_all(text.as_bytes()).map_err(io_err(&path))?;
+        self.state.metrics_bytes += text.len() as u64;
+        self.state.last_test_t = self.state.t_env;
+        self.last_test_return = test_return;
+        self.state.last_test_return = test_return;
+        Ok(())
+    }
+
+    /// Writes a checkpoint of the current state.
+    pub fn checkpoint(&mut self) -> Result<(), RunError> {
+        self.state.last_ckpt_t = self.state.t_env;
+        self.state.last_target_update = self.learner.last_target_update();
+        checkpoint::save_checkpoint(
+            &self.dir,
+            &self.state,
+            &self.learner,
+            &self.buffer,
+            self.cfg.learner.buffer_size,
+        )
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+fn build_env(cfg: &EnvConfig) -> Result<Box<dyn Env>, RunError> {
+    cfg.build().map_err(|e| {
+        RunError::Config(ConfigError::Invalid {
+            key: e.key().unwrap_or("env").to_string(),
+            message: e.to_string(),
+        })
+    })
+}
