@@ -34,6 +34,8 @@ pub enum Command {
     Grads(cmd::grads::Args),
     /// Run an environment with a scripted or random policy and print return statistics.
     Rollout(cmd::rollout::Args),
+    /// Draw one SMAC-lite episode as an animated SVG or an HTML page with a slider.
+    Render(cmd::render::Args),
 }
 
 /// Parses `args` (including the program name), runs the command and returns the exit code.
@@ -56,6 +58,7 @@ where
         Command::Presets(a) => cmd::presets::run(a),
         Command::Grads(a) => cmd::grads::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
+        Command::Render(a) => cmd::render::run(a),
     };
     match result {
         Ok(()) => 0,

@@ -5,7 +5,7 @@
 //!
 //! ```toml
 //! [env]
-//! kind = "pred_prey"          # or "matrix"
+//! kind = "pred_prey"          # or "matrix", "smaclite"
 //! n_agents = 8
 //! n_prey = 8
 //! mis_capture_punishment = -1.0
@@ -24,6 +24,7 @@ use crate::error::ConfigError;
 use crate::matrix::{check_matrix, MatrixGame, DEFAULT_OBS_DIM};
 use crate::payoff::{Nested, Payoff};
 use crate::pred_prey::PredPrey;
+use crate::smaclite::SmacliteConfig;
 
 /// The prefix of every key in error messages: configs live in an `[env]` table.
 pub const KEY_PREFIX: &str = "env.";
@@ -45,6 +46,8 @@ pub enum EnvConfig {
     Matrix(MatrixConfig),
     /// `kind = "pred_prey"`: predator–prey with mis-capture punishment.
     PredPrey(PredPreyConfig),
+    /// `kind = "smaclite"`: a SMAC-lite battle on one of SMAC's maps.
+    Smaclite(SmacliteConfig),
 }
 
 /// A one-step matrix game (`kind = "matrix"`).
@@ -236,7 +239,7 @@ impl PredPreyConfig {
 }
 
 /// The `kind` values, in the order they are listed in messages.
-pub const KINDS: &[&str] = &["matrix", "pred_prey"];
+pub const KINDS: &[&str] = &["matrix", "pred_prey", "smaclite"];
 
 impl<'de> Deserialize<'de> for EnvConfig {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -259,6 +262,7 @@ impl<'de> Deserialize<'de> for EnvConfig {
         let parsed = match kind.as_str() {
             "matrix" => body.try_into().map(EnvConfig::Matrix),
             "pred_prey" => body.try_into().map(EnvConfig::PredPrey),
+            "smaclite" => body.try_into().map(EnvConfig::Smaclite),
             _ => {
                 return Err(D::Error::custom(format!(
                     "{KEY_PREFIX}kind: expected one of {KINDS:?}, found {kind:?}"
@@ -296,6 +300,7 @@ impl EnvConfig {
         match self {
             EnvConfig::Matrix(_) => "matrix",
             EnvConfig::PredPrey(_) => "pred_prey",
+            EnvConfig::Smaclite(_) => "smaclite",
         }
     }
 
@@ -307,6 +312,7 @@ impl EnvConfig {
         match self {
             EnvConfig::Matrix(c) => c.validated_payoff().map(|_| ()),
             EnvConfig::PredPrey(c) => c.validate(),
+            EnvConfig::Smaclite(c) => c.validate(),
         }
     }
 
@@ -318,6 +324,7 @@ impl EnvConfig {
         Ok(match self {
             EnvConfig::Matrix(c) => Box::new(c.build()?),
             EnvConfig::PredPrey(c) => Box::new(c.build()?),
+            EnvConfig::Smaclite(c) => Box::new(c.build()?),
         })
     }
 

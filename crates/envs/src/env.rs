@@ -73,6 +73,13 @@ pub struct EnvInfo {
     pub frozen_agents: usize,
     /// Predator–prey: moves that failed because the target cell was occupied.
     pub collisions: usize,
+    /// SMAC-lite: the episode ended in a win (all enemies dead, an agent alive). Averaged
+    /// over test episodes this is SMAC's `test_battle_won_mean`.
+    pub battle_won: bool,
+    /// SMAC-lite: agents dead so far.
+    pub dead_allies: usize,
+    /// SMAC-lite: enemies dead so far.
+    pub dead_enemies: usize,
 }
 
 /// A cooperative multi-agent environment (pymarl's interface).

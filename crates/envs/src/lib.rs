@@ -1,9 +1,10 @@
 //! Cooperative multi-agent environments for `ovi`: the environment interface, one-step
-//! matrix games and predator–prey with mis-capture punishment.
+//! matrix games, predator–prey with mis-capture punishment, and SMAC-lite.
 //!
-//! Both environments are built to exhibit **relative overgeneralisation** (RO): an
-//! agent's action that is part of the optimal joint action looks *worse* than a safe one
-//! when its partners act at random (chapter `docs/04-relative-overgeneralisation.md`).
+//! The matrix games and predator–prey are built to exhibit **relative overgeneralisation**
+//! (RO): an agent's action that is part of the optimal joint action looks *worse* than a
+//! safe one when its partners act at random (chapter `docs/04-relative-overgeneralisation.md`).
+//! SMAC-lite (`docs/08-smaclite.md`) brings SMAC's micro-management maps without StarCraft.
 //!
 //! # A short tour
 //!
@@ -44,9 +45,12 @@
 //! - [`Env`], [`StepOutcome`], [`EnvInfo`], [`EnvSpec`] — the interface (`env.rs`).
 //! - [`MatrixGame`], [`Payoff`] — matrix games (`matrix.rs`, `payoff.rs`).
 //! - [`PredPrey`], [`Action`], [`Pos`] — predator–prey (`pred_prey/`).
+//! - [`SmacLite`], [`SmacliteConfig`], [`FocusFirePolicy`] — SMAC-lite, a StarCraft-free
+//!   micro-management simulator with SMAC's maps and interface (`smaclite/`).
 //! - [`EnvConfig`] and friends — TOML configs with key-naming errors (`config.rs`);
 //!   [`preset`] and [`PRESET_NAMES`] — built-in presets (`presets.rs`).
-//! - [`rollout()`], [`RandomPolicy`] — fixed-policy rollouts, used by `ovi rollout`.
+//! - [`rollout()`], [`RandomPolicy`] — fixed-policy rollouts, used by `ovi rollout`;
+//!   [`FocusFirePolicy`] is the scripted SMAC-lite baseline.
 //!
 //! The `f64` feature is accepted for symmetry with the rest of the workspace and changes
 //! nothing here: observations are `f32`, rewards `f64`.
@@ -61,6 +65,7 @@ pub mod payoff;
 pub mod pred_prey;
 pub mod presets;
 pub mod rollout;
+pub mod smaclite;
 
 pub use config::{EnvConfig, MatrixConfig, PredPreyConfig};
 pub use env::{Env, EnvInfo, EnvSpec, StepOutcome};
@@ -70,3 +75,4 @@ pub use payoff::{Nested, Payoff};
 pub use pred_prey::{Action, Occupant, Pos, PredPrey};
 pub use presets::{preset, preset_toml, PRESET_NAMES};
 pub use rollout::{episode_seed, rollout, Policy, RandomPolicy, RolloutSummary};
+pub use smaclite::{FocusFirePolicy, SmacLite, SmacliteConfig};

@@ -1,6 +1,8 @@
 //! Running whole episodes with a fixed policy and summarising their returns.
 //!
 //! This is what `ovi rollout` does; learners have their own runner in `ovi-algo`.
+//! Besides [`RandomPolicy`], SMAC-lite offers the scripted
+//! [`FocusFirePolicy`](crate::smaclite::FocusFirePolicy).
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -87,6 +89,8 @@ pub struct RolloutSummary {
     pub captures_mean: f64,
     /// Mean number of mis-captures (punished lone catches) per episode (predator–prey).
     pub mis_captures_mean: f64,
+    /// Fraction of episodes won (SMAC-lite's `battle_won`; 0 for the other environments).
+    pub win_rate: f64,
 }
 
 /// Runs `episodes` episodes of `policy` on `env`; episode `k` is reset with
@@ -108,6 +112,7 @@ pub fn rollout(
     // Welford's running mean and sum of squared deviations of the return.
     let (mut mean, mut m2, mut max) = (0.0f64, 0.0f64, f64::NEG_INFINITY);
     let (mut steps, mut truncated, mut captures, mut mis) = (0usize, 0usize, 0usize, 0usize);
+    let mut wins = 0usize;
     for k in 0..episodes {
         env.reset(episode_seed(seed, k as u64));
         let mut ret = 0.0;
@@ -124,6 +129,7 @@ pub fn rollout(
         steps += info.steps;
         captures += info.captures;
         mis += info.mis_captures;
+        wins += usize::from(info.battle_won);
         let delta = ret - mean;
         mean += delta / (k + 1) as f64;
         m2 += delta * (ret - mean);
@@ -139,5 +145,6 @@ pub fn rollout(
         truncated_fraction: truncated as f64 / n,
         captures_mean: captures as f64 / n,
         mis_captures_mean: mis as f64 / n,
+        win_rate: wins as f64 / n,
     })
 }

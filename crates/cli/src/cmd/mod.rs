@@ -3,5 +3,6 @@
 pub mod eval;
 pub mod grads;
 pub mod presets;
+pub mod render;
 pub mod rollout;
 pub mod train;
