@@ -13,7 +13,7 @@
 //! always labelled **SMAC-lite**, never SMAC: the dynamics are an approximation (§8 of the
 //! spec lists every simplification).
 //!
-//! Files: [`geom`] (vectors, rectangles), [`unit`] (stats, damage), [`maps`] (terrain,
+//! Files: [`geom`] (vectors, rectangles), [`unit`](mod@unit) (stats, damage), [`maps`] (terrain,
 //! rosters, spawn, dimensions), [`orca`] (collision avoidance), [`world`] (the tick),
 //! `observe.rs` (observations, state, available actions), [`policy`] (scripted policies),
 //! [`replay`] (recording and drawing episodes), `config.rs` (the `[env]` table).
