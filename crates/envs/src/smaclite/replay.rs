@@ -21,6 +21,7 @@ use crate::error::EnvError;
 use crate::rollout::Policy;
 
 /// Static facts about one unit.
+#[derive(Clone, Debug)]
 struct UnitInfo {
     team: Team,
     kind: UnitType,
@@ -30,7 +31,7 @@ struct UnitInfo {
 }
 
 /// One unit at the end of a step.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct UnitState {
     x: f64,
     y: f64,
@@ -40,6 +41,7 @@ struct UnitState {
 }
 
 /// The world after a step (frame 0: after reset), with the attacks fired during the step.
+#[derive(Clone, Debug)]
 struct Frame {
     units: Vec<UnitState>,
     shots: Vec<(usize, usize)>,
@@ -47,6 +49,7 @@ struct Frame {
 }
 
 /// A recorded episode: the world after reset and after every step.
+#[derive(Clone, Debug)]
 pub struct Replay {
     /// The title drawn above the map (set it before drawing; see [`Replay::default_title`]).
     pub title: String,
@@ -169,16 +172,31 @@ impl Replay {
     }
 
     /// The replay as one SMIL-animated SVG document, `step_seconds` per step.
+    ///
+    /// # Panics
+    /// If `step_seconds` is not a positive finite number.
     #[must_use]
     pub fn to_svg(&self, step_seconds: f64) -> String {
+        check_step_seconds(step_seconds);
         animated_svg(self, step_seconds)
     }
 
     /// The replay as a self-contained HTML page with a slider and a play button.
+    ///
+    /// # Panics
+    /// If `step_seconds` is not a positive finite number.
     #[must_use]
     pub fn to_html(&self, step_seconds: f64) -> String {
+        check_step_seconds(step_seconds);
         html_page(self, step_seconds)
     }
+}
+
+fn check_step_seconds(step_seconds: f64) {
+    assert!(
+        step_seconds.is_finite() && step_seconds > 0.0,
+        "Replay: step_seconds must be positive, found {step_seconds}"
+    );
 }
 
 /// Pixels per map cell, height of the title band, side of the map in cells.
