@@ -31,6 +31,7 @@ pub mod presets;
 pub mod run;
 pub mod runner;
 pub mod seeds;
+pub mod sweep;
 pub mod tabular;
 
 pub use config::Config;

@@ -9,6 +9,7 @@ use std::ffi::OsString;
 
 pub mod cmd;
 pub mod error;
+pub mod plot;
 
 pub use error::CliError;
 
@@ -28,6 +29,10 @@ pub enum Command {
     Train(cmd::train::Args),
     /// Greedy evaluation of a run's last checkpoint, as JSON (matrix games: learned tables).
     Eval(cmd::eval::Args),
+    /// Reproduce the paper's experiments (matrix game, predator-prey, beta ablation).
+    Reproduce(cmd::reproduce::Args),
+    /// Redraw figures from run directories or reproduce outputs.
+    Plot(cmd::plot_cmd::Args),
     /// List the built-in presets, or print one.
     Presets(cmd::presets::Args),
     /// Dump a module's forward value and every gradient for comparison with PyTorch.
@@ -56,6 +61,8 @@ where
         Command::Train(a) => cmd::train::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Presets(a) => cmd::presets::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Plot(a) => cmd::plot_cmd::run(a),
         Command::Grads(a) => cmd::grads::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
         Command::Render(a) => cmd::render::run(a),

@@ -35,6 +35,7 @@
 mod agent;
 mod central;
 mod error;
+mod fused;
 mod infer;
 mod instructor;
 mod joint;

@@ -8,7 +8,8 @@
 //! Monotonicity: `∂Q_tot/∂qᵢ = Σₑ w₂ₑ · ELU'(·)ₑ · W₁ᵢₑ ≥ 0`, every factor being non-negative
 //! (`ELU' > 0`), which gives IGM (docs/03-value-decomposition.md).
 
-use crate::infer::{expect_in, expect_out, expect_shape, linear, mlp};
+use crate::infer::{expect_in, expect_out, expect_shape, join, linear, mlp};
+use crate::fused::{mlp_rest, shared_input, Affine};
 use crate::ShapeError;
 use ovi_nn::{init::NnRng, Bound, Linear, Mlp, ParamStore};
 use ovi_tape::{Tape, Var};
@@ -57,7 +58,8 @@ pub struct QMixer {
 }
 
 impl QMixer {
-    /// Registers a mixer under `prefix` (`mixer` → `mixer.hyper_w_1.0.weight`, …).
+    /// Registers a mixer under `prefix` (`mixer` → `mixer.hyper_w_1.0.weight`, …; `""` → the
+    /// bare PyTorch names, `hyper_w_1.0.weight`).
     pub fn new(store: &mut ParamStore, prefix: &str, c: QmixConfig, rng: &mut NnRng) -> Self {
         assert!(
             matches!(c.hypernet_layers, 1 | 2),
@@ -71,10 +73,10 @@ impl QMixer {
                 vec![s, h, out]
             }
         };
-        let hyper_w_1 = Mlp::new(store, &format!("{prefix}.hyper_w_1"), &sizes(n * e), rng);
-        let hyper_w_final = Mlp::new(store, &format!("{prefix}.hyper_w_final"), &sizes(e), rng);
-        let hyper_b_1 = Linear::new(store, &format!("{prefix}.hyper_b_1"), s, e, true, rng);
-        let v = Mlp::new(store, &format!("{prefix}.V"), &[s, e, 1], rng);
+        let hyper_w_1 = Mlp::new(store, &join(prefix, "hyper_w_1"), &sizes(n * e), rng);
+        let hyper_w_final = Mlp::new(store, &join(prefix, "hyper_w_final"), &sizes(e), rng);
+        let hyper_b_1 = Linear::new(store, &join(prefix, "hyper_b_1"), s, e, true, rng);
+        let v = Mlp::new(store, &join(prefix, "V"), &[s, e, 1], rng);
         QMixer {
             hyper_w_1,
             hyper_w_final,
@@ -87,9 +89,9 @@ impl QMixer {
     /// Rebuilds a mixer from weights already in `store`, inferring `S`, `E`, `n`, the
     /// hypernet depth and width from the tensor shapes.
     pub fn from_store(store: &ParamStore, prefix: &str) -> Result<Self, ShapeError> {
-        let hyper_b_1 = linear(store, &format!("{prefix}.hyper_b_1"))?;
+        let hyper_b_1 = linear(store, &join(prefix, "hyper_b_1"))?;
         let (s, e) = (hyper_b_1.in_dim, hyper_b_1.out_dim);
-        let p1 = format!("{prefix}.hyper_w_1");
+        let p1 = join(prefix, "hyper_w_1");
         let hyper_w_1 = mlp(store, &p1)?;
         expect_in(&hyper_w_1, &p1, s)?;
         let ne = hyper_w_1.out_dim();
@@ -102,14 +104,17 @@ impl QMixer {
             return Err(ShapeError::Shape {
                 name: format!("{last}.weight"),
                 found: vec![ne, hyper_w_1.layers.last().expect("non-empty").in_dim],
-                expected: format!("[n·E, _] with E = {e} (from {prefix}.hyper_b_1.weight)"),
+                expected: format!(
+                    "[n·E, _] with E = {e} (from {})",
+                    join(prefix, "hyper_b_1.weight")
+                ),
             });
         }
-        let pf = format!("{prefix}.hyper_w_final");
+        let pf = join(prefix, "hyper_w_final");
         let hyper_w_final = mlp(store, &pf)?;
         expect_in(&hyper_w_final, &pf, s)?;
         expect_out(&hyper_w_final, &pf, e)?;
-        let pv = format!("{prefix}.V");
+        let pv = join(prefix, "V");
         expect_shape(store, &format!("{pv}.0.weight"), &[e, s])?;
         let v = mlp(store, &pv)?;
         expect_out(&v, &pv, 1)?;
@@ -144,15 +149,23 @@ impl QMixer {
     /// `Q_tot(s, q)` for `qs: B × n` chosen-action utilities and `states: B × S`; `B × 1`.
     #[must_use = "forward returns Q_tot"]
     pub fn forward(&self, t: &mut Tape, p: &Bound, qs: Var, states: Var) -> Var {
-        let w1_raw = self.hyper_w_1.forward(t, p, states);
-        let w1 = t.abs(w1_raw);
-        let b1 = self.hyper_b_1.forward(t, p, states);
-        let qw = t.batched_vec_mat(qs, w1);
+        // The four networks on the state share one matrix product for their first layers.
+        let firsts = [
+            Affine::of(&self.hyper_w_1.layers[0], p),
+            Affine::of(&self.hyper_w_final.layers[0], p),
+            Affine::of(&self.hyper_b_1, p),
+            Affine::of(&self.v.layers[0], p),
+        ];
+        let outs = shared_input(t, states, &firsts);
+        let w1_raw = mlp_rest(t, p, &self.hyper_w_1, outs[0]);
+        let b1 = outs[2];
+        // qᵀ·|W₁(s)| as one fused op (abs inside the batched product).
+        let qw = t.batched_vec_mat_abs(qs, w1_raw);
         let pre = t.add(qw, b1);
         let hidden = t.elu(pre, 1.0);
-        let w2_raw = self.hyper_w_final.forward(t, p, states);
+        let w2_raw = mlp_rest(t, p, &self.hyper_w_final, outs[1]);
         let w2 = t.abs(w2_raw);
-        let v = self.v.forward(t, p, states);
+        let v = mlp_rest(t, p, &self.v, outs[3]);
         let y = t.row_dot(hidden, w2);
         t.add(y, v)
     }

@@ -11,7 +11,8 @@
 //! makes the agents and the transformation learn as if λ = 1; only λ's networks learn
 //! through the advantage term.
 
-use crate::infer::{expect_in, expect_out, mlp};
+use crate::infer::{expect_in, expect_out, join, mlp};
+use crate::fused::{mlp_rest, shared_input, Affine};
 use crate::ShapeError;
 use ovi_nn::{init::NnRng, Bound, Mlp, ParamStore};
 use ovi_tape::{Tape, Var};
@@ -68,15 +69,15 @@ pub struct QplexMixer {
 }
 
 impl QplexMixer {
-    /// Registers a mixer under `prefix`.
+    /// Registers a mixer under `prefix` (`""`: the bare PyTorch names, `V.0.weight`, …).
     pub fn new(store: &mut ParamStore, prefix: &str, c: QplexConfig, rng: &mut NnRng) -> Self {
         assert!(
             matches!(c.adv_hypernet_layers, 1..=3),
             "adv_hypernet_layers must be 1, 2 or 3"
         );
         let (s, n, h) = (c.state_dim, c.n_agents, c.hypernet_embed);
-        let hyper_w_final = Mlp::new(store, &format!("{prefix}.hyper_w_final"), &[s, h, n], rng);
-        let v = Mlp::new(store, &format!("{prefix}.V"), &[s, h, n], rng);
+        let hyper_w_final = Mlp::new(store, &join(prefix, "hyper_w_final"), &[s, h, n], rng);
+        let v = Mlp::new(store, &join(prefix, "V"), &[s, h, n], rng);
         let sizes = |inp: usize, out: usize| {
             let mut v = vec![inp];
             v.extend(std::iter::repeat_n(
@@ -87,7 +88,7 @@ impl QplexMixer {
             v
         };
         let (mut keys, mut agents, mut actions) = (Vec::new(), Vec::new(), Vec::new());
-        let si = format!("{prefix}.si_weight");
+        let si = join(prefix, "si_weight");
         for k in 0..c.num_kernel {
             keys.push(Mlp::new(
                 store,
@@ -121,14 +122,14 @@ impl QplexMixer {
     /// Rebuilds a mixer from weights in `store`, inferring every width and the number of
     /// kernels from the tensor shapes.
     pub fn from_store(store: &ParamStore, prefix: &str) -> Result<Self, ShapeError> {
-        let pw = format!("{prefix}.hyper_w_final");
+        let pw = join(prefix, "hyper_w_final");
         let hyper_w_final = mlp(store, &pw)?;
         let (s, n) = (hyper_w_final.in_dim(), hyper_w_final.out_dim());
-        let pv = format!("{prefix}.V");
+        let pv = join(prefix, "V");
         let v = mlp(store, &pv)?;
         expect_in(&v, &pv, s)?;
         expect_out(&v, &pv, n)?;
-        let si = format!("{prefix}.si_weight");
+        let si = join(prefix, "si_weight");
         let (mut keys, mut agents, mut actions) = (Vec::new(), Vec::new(), Vec::new());
         let mut n_actions = 0;
         let mut depth = 0;
@@ -204,10 +205,16 @@ impl QplexMixer {
     /// `wᵢ(s) = |hyper_w_final(s)|ᵢ + 1e-10` and `vᵢ(s)`, each `B × n`.
     #[must_use = "returns (w, v)"]
     pub fn transformation(&self, t: &mut Tape, p: &Bound, states: Var) -> (Var, Var) {
-        let w_raw = self.hyper_w_final.forward(t, p, states);
+        let firsts = [Affine::of(&self.hyper_w_final.layers[0], p), Affine::of(&self.v.layers[0], p)];
+        let outs = shared_input(t, states, &firsts);
+        self.transformation_from(t, p, outs[0], outs[1])
+    }
+
+    fn transformation_from(&self, t: &mut Tape, p: &Bound, w_first: Var, v_first: Var) -> (Var, Var) {
+        let w_raw = mlp_rest(t, p, &self.hyper_w_final, w_first);
         let w_abs = t.abs(w_raw);
         let w = t.add_scalar(w_abs, 1e-10);
-        let v = self.v.forward(t, p, states);
+        let v = mlp_rest(t, p, &self.v, v_first);
         (w, v)
     }
 
@@ -215,15 +222,51 @@ impl QplexMixer {
     /// for `actions: B × n|A|` one-hot joint actions. Always positive.
     #[must_use = "returns λ"]
     pub fn lambda(&self, t: &mut Tape, p: &Bound, states: Var, actions: Var) -> Var {
-        let data = t.concat_cols(&[states, actions]);
-        let mut lam: Option<Var> = None;
+        let maps = self.attention_state_maps(t, p);
+        let outs = shared_input(t, states, &maps);
+        self.lambda_from(t, p, &outs, actions)
+    }
+
+    /// The first layers of fₖ, gₖ and the state part of hₖ, for every head `k`: hₖ's first
+    /// weight `[W_s W_a]` acts on `[s, a]`, so `[s, a]·[W_s W_a]ᵀ = s·W_sᵀ + a·W_aᵀ` and its
+    /// state part joins the other products on `s`.
+    fn attention_state_maps(&self, t: &mut Tape, p: &Bound) -> Vec<Affine> {
+        let s = self.config.state_dim;
+        let mut maps = Vec::with_capacity(3 * self.keys.len());
         for ((f, g), h) in self.keys.iter().zip(&self.agents).zip(&self.actions) {
-            let fk = f.forward(t, p, states);
+            maps.push(Affine::of(&f.layers[0], p));
+            maps.push(Affine::of(&g.layers[0], p));
+            let h0 = Affine::of(&h.layers[0], p);
+            let w_s = t.slice_cols(h0.weight, 0, s);
+            maps.push(Affine { weight: w_s, bias: h0.bias });
+        }
+        maps
+    }
+
+    /// λ from the state products of [`Self::attention_state_maps`] (three per head).
+    fn lambda_from(&self, t: &mut Tape, p: &Bound, outs: &[Var], actions: Var) -> Var {
+        let s = self.config.state_dim;
+        let na_total = t.shape(actions).1;
+        // The action parts of every head's first layer, as one product.
+        let w_a: Vec<Var> = self
+            .actions
+            .iter()
+            .map(|h| {
+                let w = p.var(h.layers[0].weight);
+                t.slice_cols(w, s, s + na_total)
+            })
+            .collect();
+        let action_maps: Vec<Affine> = w_a.iter().map(|&w| Affine { weight: w, bias: None }).collect();
+        let action_outs = shared_input(t, actions, &action_maps);
+        let mut lam: Option<Var> = None;
+        for (k, ((f, g), h)) in self.keys.iter().zip(&self.agents).zip(&self.actions).enumerate() {
+            let fk = mlp_rest(t, p, f, outs[3 * k]);
             let fk = t.abs(fk);
             let fk = t.add_scalar(fk, 1e-10);
-            let gk = g.forward(t, p, states);
+            let gk = mlp_rest(t, p, g, outs[3 * k + 1]);
             let gk = t.sigmoid(gk);
-            let hk = h.forward(t, p, data);
+            let h_first = t.add(outs[3 * k + 2], action_outs[k]);
+            let hk = mlp_rest(t, p, h, h_first);
             let hk = t.sigmoid(hk);
             let gh = t.mul(gk, hk);
             let head = t.mul(gh, fk); // fₖ: B × 1 broadcasts over agents
@@ -239,16 +282,12 @@ impl QplexMixer {
     /// actions `actions: B × n|A|` and `max_q: B × n`, the (detached) maxima of each agent's
     /// utilities over its available actions. Returns `B × 1`.
     #[must_use = "forward returns Q_tot"]
-    pub fn forward(
-        &self,
-        t: &mut Tape,
-        p: &Bound,
-        qs: Var,
-        states: Var,
-        actions: Var,
-        max_q: Var,
-    ) -> Var {
-        let (w, v) = self.transformation(t, p, states);
+    pub fn forward(&self, t: &mut Tape, p: &Bound, qs: Var, states: Var, actions: Var, max_q: Var) -> Var {
+        // Every first layer that reads the state, in one product.
+        let mut maps = vec![Affine::of(&self.hyper_w_final.layers[0], p), Affine::of(&self.v.layers[0], p)];
+        maps.extend(self.attention_state_maps(t, p));
+        let outs = shared_input(t, states, &maps);
+        let (w, v) = self.transformation_from(t, p, outs[0], outs[1]);
         let wq = t.mul(w, qs);
         let q_prime = t.add(wq, v);
         let max_q = t.detach(max_q);
@@ -256,7 +295,7 @@ impl QplexMixer {
         let v_prime = t.add(wm, v);
         let adv = t.sub(q_prime, v_prime);
         let adv = t.detach(adv); // the stop-gradient on Q'ᵢ − V'ᵢ
-        let lam = self.lambda(t, p, states, actions);
+        let lam = self.lambda_from(t, p, &outs[2..], actions);
         let lam_m1 = t.add_scalar(lam, -1.0);
         let weighted = t.mul(lam_m1, adv);
         let v_tot = t.sum_rows(q_prime);

@@ -68,25 +68,11 @@ impl GruCell {
     /// One step `h' = GRU(x, h)` on the tape, for `x: B × in`, `h: B × H`.
     #[must_use = "forward returns the new hidden state"]
     pub fn forward(&self, t: &mut Tape, p: &Bound, x: Var, h: Var) -> Var {
-        let hd = self.hidden;
         let gi = t.linear(x, p.var(self.weight_ih), Some(p.var(self.bias_ih)));
         let gh = t.linear(h, p.var(self.weight_hh), Some(p.var(self.bias_hh)));
-        let (gi_rz, gh_rz) = (t.slice_cols(gi, 0, 2 * hd), t.slice_cols(gh, 0, 2 * hd));
-        let rz_pre = t.add(gi_rz, gh_rz);
-        let rz = t.sigmoid(rz_pre);
-        let r = t.slice_cols(rz, 0, hd);
-        let z = t.slice_cols(rz, hd, 2 * hd);
-        let (gi_n, gh_n) = (
-            t.slice_cols(gi, 2 * hd, 3 * hd),
-            t.slice_cols(gh, 2 * hd, 3 * hd),
-        );
-        let rgh = t.mul(r, gh_n);
-        let n_pre = t.add(gi_n, rgh);
-        let n = t.tanh(n_pre);
-        // h' = n + z ⊙ (h − n), the same as (1 − z) ⊙ n + z ⊙ h with one op fewer.
-        let h_minus_n = t.sub(h, n);
-        let zh = t.mul(z, h_minus_n);
-        t.add(n, zh)
+        // The gate arithmetic is one fused op (`Tape::gru_gates`): one pass forward and
+        // one backward instead of a dozen elementwise nodes.
+        t.gru_gates(gi, gh, h)
     }
 
     /// One step without a tape (acting): returns `h'`.

@@ -84,6 +84,7 @@ fn dispatch(
         Gather(..) | SelectRows(..) | ConcatCols(_) | ConcatRows(_) | SliceCols(..)
         | Reshape(_) => ops::index::vjp(op, g, nodes, acc),
         BatchedVecMat(..) | RowDot(..) => ops::batched::vjp(op, g, nodes, acc),
+        GruGates(..) => ops::fused::vjp(op, g, nodes, acc),
     }
 }
 

@@ -28,10 +28,21 @@ impl Pool {
         Mat::from_shape_vec((rows, cols), data).expect("pool: length matches shape")
     }
 
+    /// A `rows × cols` matrix whose contents are unspecified (a recycled buffer's old
+    /// numbers, or zeros): for outputs that the caller overwrites entirely.
+    pub(crate) fn take(&mut self, rows: usize, cols: usize) -> Mat {
+        let len = rows * cols;
+        let data = match self.free.get_mut(&len).and_then(Vec::pop) {
+            Some((_, v)) => v,
+            None => vec![0.0; len],
+        };
+        Mat::from_shape_vec((rows, cols), data).expect("pool: length matches shape")
+    }
+
     /// A copy of `src` in a recycled buffer (standard layout).
     pub(crate) fn copy_of(&mut self, src: ndarray::ArrayView2<'_, Real>) -> Mat {
         let (r, c) = src.dim();
-        let mut m = self.zeros(r, c);
+        let mut m = self.take(r, c);
         m.assign(&src);
         m
     }

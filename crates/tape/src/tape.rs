@@ -86,6 +86,9 @@ impl Tape {
     pub fn clear(&mut self) {
         for node in self.nodes.drain(..) {
             self.pool.give(node.value);
+            if let Op::GruGates(_, _, _, Some(gates)) = node.op {
+                self.pool.give(gates);
+            }
         }
         for g in self.grads.drain(..).flatten() {
             self.pool.give(g);

@@ -15,6 +15,20 @@ impl Tape {
     /// VJP: `∂L/∂Q[b,i] = Σₑ G[b,e]·W[b, i·E+e]`, `∂L/∂W[b, i·E+e] = Q[b,i]·G[b,e]`.
     #[must_use = "ops return a new node"]
     pub fn batched_vec_mat(&mut self, q: Var, w: Var) -> Var {
+        self.batched_vec_mat_impl(q, w, false)
+    }
+
+    /// [`Tape::batched_vec_mat`] with `|W|` in place of `W`, fused (QMIX's non-negative
+    /// mixing weights): `Y[b,e] = Σᵢ Q[b,i]·|W[b, i·E + e]|`.
+    ///
+    /// VJP: `∂L/∂Q[b,i] = Σₑ G[b,e]·|W[b, i·E+e]|`,
+    /// `∂L/∂W[b, i·E+e] = Q[b,i]·G[b,e]·sign(W[b, i·E+e])` (`sign(0) = 0`, as `abs`).
+    #[must_use = "ops return a new node"]
+    pub fn batched_vec_mat_abs(&mut self, q: Var, w: Var) -> Var {
+        self.batched_vec_mat_impl(q, w, true)
+    }
+
+    fn batched_vec_mat_impl(&mut self, q: Var, w: Var, abs: bool) -> Var {
         let ((b, n), (b2, ne)) = (self.shape(q), self.shape(w));
         if b != b2 || n == 0 || ne % n != 0 {
             panic!(
@@ -36,13 +50,20 @@ impl Tape {
                 .zip(ws.chunks_exact(ne))
             {
                 for (&qi, wi) in qrow.iter().zip(wrow.chunks_exact(e)) {
-                    for (o, &wv) in orow.iter_mut().zip(wi) {
-                        *o += qi * wv;
+                    if abs {
+                        for (o, &wv) in orow.iter_mut().zip(wi) {
+                            *o += qi * wv.abs();
+                        }
+                    } else {
+                        for (o, &wv) in orow.iter_mut().zip(wi) {
+                            *o += qi * wv;
+                        }
                     }
                 }
             }
         }
-        self.push(out, Op::BatchedVecMat(q, w), "batched_vec_mat")
+        let kind = if abs { "batched_vec_mat_abs" } else { "batched_vec_mat" };
+        self.push(out, Op::BatchedVecMat(q, w, abs), kind)
     }
 
     /// Per-row dot product: `y[b] = Σₖ A[b,k]·B[b,k]` (B × 1) for equal shapes.
@@ -79,7 +100,7 @@ impl Tape {
 pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
     let gs = sl(g);
     match *op {
-        Op::BatchedVecMat(q, w) => {
+        Op::BatchedVecMat(q, w, abs) => {
             let (qv, wv) = (&nodes[q.index()].value, &nodes[w.index()].value);
             let (n, ne) = (qv.ncols(), wv.ncols());
             let e = ne / n;
@@ -93,19 +114,31 @@ pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
                     .zip(gs.chunks_exact(e))
                 {
                     for (di, wi) in drow.iter_mut().zip(wrow.chunks_exact(e)) {
-                        *di += wi.iter().zip(grow).map(|(w, g)| w * g).sum::<Real>();
+                        *di += if abs {
+                            wi.iter().zip(grow).map(|(w, g)| w.abs() * g).sum::<Real>()
+                        } else {
+                            wi.iter().zip(grow).map(|(w, g)| w * g).sum::<Real>()
+                        };
                     }
                 }
             }
             if let Some(d) = acc.slot(w) {
-                for ((drow, qrow), grow) in sl_mut(d)
+                for (((drow, qrow), grow), wrow) in sl_mut(d)
                     .chunks_exact_mut(ne)
                     .zip(sl(qv).chunks_exact(n))
                     .zip(gs.chunks_exact(e))
+                    .zip(sl(wv).chunks_exact(ne))
                 {
-                    for (di, &qi) in drow.chunks_exact_mut(e).zip(qrow) {
-                        for (d, &g) in di.iter_mut().zip(grow) {
-                            *d += qi * g;
+                    for ((di, &qi), wi) in drow.chunks_exact_mut(e).zip(qrow).zip(wrow.chunks_exact(e)) {
+                        if abs {
+                            for ((d, &g), &wv) in di.iter_mut().zip(grow).zip(wi) {
+                                let sign = if wv > 0.0 { 1.0 } else if wv < 0.0 { -1.0 } else { 0.0 };
+                                *d += qi * g * sign;
+                            }
+                        } else {
+                            for (d, &g) in di.iter_mut().zip(grow) {
+                                *d += qi * g;
+                            }
                         }
                     }
                 }

@@ -62,7 +62,7 @@ impl Tape {
         f: impl Fn(Real, Real) -> Real,
     ) -> Var {
         let (r, c) = self.broadcast_shape(kind, a, b);
-        let mut out = self.pool.zeros(r, c);
+        let mut out = self.pool.take(r, c);
         {
             let (va, vb) = (&self.nodes[a.index()].value, &self.nodes[b.index()].value);
             let o = sl_mut(&mut out);

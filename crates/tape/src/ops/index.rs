@@ -48,7 +48,7 @@ impl Tape {
                 self.describe(x)
             );
         }
-        let mut out = self.pool.zeros(idx.len(), c);
+        let mut out = self.pool.take(idx.len(), c);
         let xs = sl(&self.nodes[x.index()].value);
         if c > 0 {
             for (orow, &i) in sl_mut(&mut out).chunks_exact_mut(c).zip(idx) {
@@ -76,7 +76,7 @@ impl Tape {
             );
         }
         let c: usize = xs.iter().map(|&x| self.shape(x).1).sum();
-        let mut out = self.pool.zeros(r, c);
+        let mut out = self.pool.take(r, c);
         let o = sl_mut(&mut out);
         let mut off = 0;
         for &x in xs {
@@ -105,7 +105,7 @@ impl Tape {
             );
         }
         let r: usize = xs.iter().map(|&x| self.shape(x).0).sum();
-        let mut out = self.pool.zeros(r, c);
+        let mut out = self.pool.take(r, c);
         let o = sl_mut(&mut out);
         let mut off = 0;
         for &x in xs {
@@ -127,7 +127,7 @@ impl Tape {
             );
         }
         let w = end - start;
-        let mut out = self.pool.zeros(r, w);
+        let mut out = self.pool.take(r, w);
         let xs = sl(&self.nodes[x.index()].value);
         if w > 0 {
             for (i, orow) in sl_mut(&mut out).chunks_exact_mut(w).enumerate() {
@@ -148,7 +148,7 @@ impl Tape {
                 self.describe(x)
             );
         }
-        let mut out = self.pool.zeros(rows, cols);
+        let mut out = self.pool.take(rows, cols);
         sl_mut(&mut out).copy_from_slice(sl(&self.nodes[x.index()].value));
         self.push(out, Op::Reshape(x), "reshape")
     }

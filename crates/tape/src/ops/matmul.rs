@@ -19,7 +19,7 @@ impl Tape {
                 self.describe(b)
             );
         }
-        let mut out = self.pool.zeros(m, n);
+        let mut out = self.pool.take(m, n);
         let (va, vb) = (&self.nodes[a.index()].value, &self.nodes[b.index()].value);
         general_mat_mul(1.0, va, vb, 0.0, &mut out);
         self.push(out, Op::MatMul(a, b), "matmul")
@@ -37,7 +37,7 @@ impl Tape {
                 self.describe(w)
             );
         }
-        let mut out = self.pool.zeros(m, n);
+        let mut out = self.pool.take(m, n);
         let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
         general_mat_mul(1.0, vx, &vw.t(), 0.0, &mut out);
         self.push(out, Op::MatMulT(x, w), "matmul_t")
@@ -65,7 +65,9 @@ impl Tape {
                 );
             }
         }
-        let mut out = self.pool.zeros(m, n);
+        // Without a bias, β = 0 makes the product overwrite the buffer; with one, the bias
+        // rows are written first and the product added (β = 1).
+        let mut out = self.pool.take(m, n);
         if let Some(b) = b {
             let bias = sl(&self.nodes[b.index()].value);
             for row in sl_mut(&mut out).chunks_exact_mut(n) {

@@ -8,6 +8,7 @@
 
 pub(crate) mod batched;
 pub(crate) mod binary;
+pub(crate) mod fused;
 pub(crate) mod index;
 pub(crate) mod matmul;
 pub(crate) mod reduce;
@@ -65,8 +66,11 @@ pub(crate) enum Op {
     /// Saved: the first column of the slice.
     SliceCols(Var, usize),
     Reshape(Var),
-    BatchedVecMat(Var, Var),
+    /// Whether `|W|` is used in place of `W`.
+    BatchedVecMat(Var, Var, bool),
     RowDot(Var, Var),
+    /// Saved: the gates r, z, n (`B × 3H`), when a gradient flows.
+    GruGates(Var, Var, Var, Option<Mat>),
 }
 
 impl Op {
@@ -81,8 +85,9 @@ impl Op {
             | Div(a, b)
             | MatMul(a, b)
             | MatMulT(a, b)
-            | BatchedVecMat(a, b)
+            | BatchedVecMat(a, b, _)
             | RowDot(a, b) => f(*a) || f(*b),
+            GruGates(a, b, c, _) => f(*a) || f(*b) || f(*c),
             Linear(x, w, b) => f(*x) || f(*w) || b.is_some_and(&mut f),
             Neg(x)
             | Scale(x, _)

@@ -9,7 +9,7 @@ use crate::{Mat, Real, Tape, Var};
 impl Tape {
     fn map(&mut self, x: Var, kind: &'static str, op: Op, f: impl Fn(Real) -> Real) -> Var {
         let (r, c) = self.shape(x);
-        let mut out = self.pool.zeros(r, c);
+        let mut out = self.pool.take(r, c);
         for (o, &v) in sl_mut(&mut out)
             .iter_mut()
             .zip(sl(&self.nodes[x.index()].value))
