@@ -2,7 +2,7 @@
 //! `x = ReLU(fc1(input))`, `h' = GRUCell(x, h)`, `Q = fc2(h')`, parameters shared by all
 //! agents (the agent id is part of the input).
 
-use crate::infer::{expect_shape, linear};
+use crate::infer::{expect_shape, join, linear};
 use crate::ShapeError;
 use ndarray::ArrayView2;
 use ovi_nn::{init::NnRng, Bound, GruCell, Linear, ParamStore};
@@ -20,7 +20,8 @@ pub struct RnnAgent {
 }
 
 impl RnnAgent {
-    /// Registers an agent network under `prefix` (`agent` → `agent.fc1.weight`, …).
+    /// Registers an agent network under `prefix` (`agent` → `agent.fc1.weight`, …; `""` →
+    /// `fc1.weight`, …).
     pub fn new(
         store: &mut ParamStore,
         prefix: &str,
@@ -29,26 +30,19 @@ impl RnnAgent {
         n_actions: usize,
         rng: &mut NnRng,
     ) -> Self {
-        let fc1 = Linear::new(store, &format!("{prefix}.fc1"), in_dim, hidden, true, rng);
-        let rnn = GruCell::new(store, &format!("{prefix}.rnn"), hidden, hidden, rng);
-        let fc2 = Linear::new(
-            store,
-            &format!("{prefix}.fc2"),
-            hidden,
-            n_actions,
-            true,
-            rng,
-        );
+        let fc1 = Linear::new(store, &join(prefix, "fc1"), in_dim, hidden, true, rng);
+        let rnn = GruCell::new(store, &join(prefix, "rnn"), hidden, hidden, rng);
+        let fc2 = Linear::new(store, &join(prefix, "fc2"), hidden, n_actions, true, rng);
         RnnAgent { fc1, rnn, fc2 }
     }
 
     /// Rebuilds from weights in `store`, inferring input, hidden and action widths.
     pub fn from_store(store: &ParamStore, prefix: &str) -> Result<Self, ShapeError> {
-        let fc1 = linear(store, &format!("{prefix}.fc1"))?;
+        let fc1 = linear(store, &join(prefix, "fc1"))?;
         let h = fc1.out_dim;
-        let fc2 = linear(store, &format!("{prefix}.fc2"))?;
-        expect_shape(store, &format!("{prefix}.fc2.weight"), &[fc2.out_dim, h])?;
-        let r = format!("{prefix}.rnn");
+        let fc2 = linear(store, &join(prefix, "fc2"))?;
+        expect_shape(store, &join(prefix, "fc2.weight"), &[fc2.out_dim, h])?;
+        let r = join(prefix, "rnn");
         expect_shape(store, &format!("{r}.weight_ih"), &[3 * h, h])?;
         expect_shape(store, &format!("{r}.weight_hh"), &[3 * h, h])?;
         expect_shape(store, &format!("{r}.bias_ih"), &[3 * h])?;

@@ -6,6 +6,14 @@ pub enum ShapeError {
     /// A tensor the module needs is absent.
     #[error("missing tensor `{0}`")]
     Missing(String),
+    /// A tensor the module needs is absent, and the other tensors fix its shape.
+    #[error("missing tensor `{name}` (expected shape {expected:?})")]
+    MissingWithShape {
+        /// The tensor.
+        name: String,
+        /// The shape the other tensors imply.
+        expected: Vec<usize>,
+    },
     /// A tensor's shape disagrees with what the other tensors imply.
     #[error("tensor `{name}` has shape {found:?}, expected {expected}")]
     Shape {

@@ -4,6 +4,16 @@
 use crate::ShapeError;
 use ovi_nn::{Linear, Mlp, ParamStore};
 
+/// `{prefix}.{name}`, or the bare `name` for an empty prefix: a module built or rebuilt
+/// under `""` carries exactly its PyTorch `state_dict` names (`hyper_w_1.0.weight`).
+pub(crate) fn join(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_string()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
 /// The PyTorch shape of tensor `name`, or a [`ShapeError::Missing`].
 pub(crate) fn shape_of<'a>(s: &'a ParamStore, name: &str) -> Result<&'a [usize], ShapeError> {
     s.id(name)
@@ -17,7 +27,10 @@ pub(crate) fn expect_shape(
     name: &str,
     expected: &[usize],
 ) -> Result<(), ShapeError> {
-    let found = shape_of(s, name)?;
+    let found = shape_of(s, name).map_err(|_| ShapeError::MissingWithShape {
+        name: name.to_string(),
+        expected: expected.to_vec(),
+    })?;
     if found == expected {
         Ok(())
     } else {
