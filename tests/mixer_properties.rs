@@ -174,3 +174,31 @@ proptest! {
             "greedy {g:?} gives {} but the best joint action gives {best}", q_tot[[k_greedy, 0]]);
     }
 }
+
+#[test]
+fn instructor_factored_forward_equals_the_full_input_forward() {
+    use ovi_mixers::Instructor;
+    let mut rng = init::rng(3);
+    let mut store = ParamStore::new();
+    let (b, n, s, o) = (4, 3, 6, 5);
+    let inst = Instructor::new(&mut store, "instructor", s + o + n, 8, 4, &mut rng);
+    let states = random_mat(&mut rng, b, s, 1.0);
+    let obs = random_mat(&mut rng, b * n, o, 1.0);
+    let full = Mat::from_shape_fn((b * n, s + o + n), |(r, c)| {
+        if c < s {
+            states[[r / n, c]]
+        } else if c < s + o {
+            obs[[r, c - s]]
+        } else {
+            (c - s - o == r % n) as u8 as Real
+        }
+    });
+    let rest = Mat::from_shape_fn((b * n, o + n), |(r, c)| full[[r, s + c]]);
+    let mut t = Tape::new();
+    let p = store.bind(&mut t);
+    let (x, sv, rv) = (t.constant(full), t.constant(states), t.constant(rest));
+    let a = inst.forward(&mut t, &p, x);
+    let f = inst.forward_factored(&mut t, &p, sv, rv, n);
+    let diff = t.value(a) - t.value(f);
+    assert!(diff.iter().all(|d| d.abs() < 1e-5), "{diff:?}");
+}

@@ -35,4 +35,30 @@ impl Instructor {
     pub fn forward(&self, t: &mut Tape, p: &Bound, x: Var) -> Var {
         self.net.forward(t, p, x)
     }
+
+    /// The same values with the state given once per sample: `states: B × S` and the
+    /// per-agent part `rest: B·n × (in − S)` (`[oᵢ, onehot(i)]` or `[onehot(i)]`, rows
+    /// sample-major). The first layer splits as `[s, r]·Wᵀ = s·W_sᵀ + r·W_rᵀ`, so `s·W_sᵀ`
+    /// is computed for `B` rows instead of `B·n` — n times less work on the widest input.
+    #[must_use = "returns the instructor values"]
+    pub fn forward_factored(
+        &self,
+        t: &mut Tape,
+        p: &Bound,
+        states: Var,
+        rest: Var,
+        n_agents: usize,
+    ) -> Var {
+        let first = &self.net.layers[0];
+        let (b, s) = t.shape(states);
+        let w = p.var(first.weight);
+        let w_s = t.slice_cols(w, 0, s);
+        let w_r = t.slice_cols(w, s, first.in_dim);
+        let h_s = t.matmul_t(states, w_s);
+        let rows: Vec<usize> = (0..b * n_agents).map(|r| r / n_agents).collect();
+        let h_s = t.select_rows(h_s, &rows);
+        let h_r = t.linear(rest, w_r, first.bias.map(|id| p.var(id)));
+        let h = t.add(h_s, h_r);
+        crate::fused::mlp_rest(t, p, &self.net, h)
+    }
 }

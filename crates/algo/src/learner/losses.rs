@@ -148,8 +148,8 @@ fn ovi(
 
     // The instructors Q_I^i(s_t, ·) on every agent-step, rows ((t·B + b)·n + i).
     let instructor = l.nets.instructor.as_ref().expect("OVI has instructors");
-    let x = tape.constant(instructor_inputs(batch, l.cfg.instructor_input));
-    let q_i = instructor.forward(tape, p, x);
+    let rest = tape.constant(instructor_rest(batch, l.cfg.instructor_input));
+    let q_i = instructor.forward_factored(tape, p, u.s_now, rest, n);
     let q_i_v = tape.value(q_i).clone();
     let flat_actions: Vec<usize> = actions.iter().flatten().copied().collect();
     let q_i_taken = tape.gather(q_i, &flat_actions);
@@ -412,27 +412,25 @@ fn agreement(
     }
 }
 
-/// The instructors' inputs for every agent-step, rows `((t·B + b)·n + i)`:
-/// `[s_t, o_t^i, onehot(i)]` or `[s_t, onehot(i)]`.
-pub(crate) fn instructor_inputs(batch: &Batch, input: InstructorInput) -> Mat {
+/// The per-agent part of the instructors' inputs for every agent-step, rows
+/// `((t·B + b)·n + i)`: `[o_t^i, onehot(i)]` or `[onehot(i)]` (the state `s_t` is given
+/// once per sample, see `Instructor::forward_factored`).
+pub(crate) fn instructor_rest(batch: &Batch, input: InstructorInput) -> Mat {
     let (b, n) = (batch.b, batch.spec.n_agents);
-    let (sd, od) = (batch.spec.state_dim, batch.spec.obs_dim);
+    let od = batch.spec.obs_dim;
     let with_obs = input == InstructorInput::StateObsId;
-    let width = sd + if with_obs { od } else { 0 } + n;
+    let width = if with_obs { od } else { 0 } + n;
     let mut x = Mat::zeros((batch.t * b * n, width));
     for k in 0..batch.t {
         for e in 0..b {
             for i in 0..n {
                 let mut row = x.row_mut((k * b + e) * n + i);
-                for j in 0..sd {
-                    row[j] = batch.states[k][[e, j]];
-                }
-                let mut c = sd;
+                let mut c = 0;
                 if with_obs {
                     for j in 0..od {
-                        row[c + j] = batch.obs[k][[e * n + i, j]];
+                        row[j] = batch.obs[k][[e * n + i, j]];
                     }
-                    c += od;
+                    c = od;
                 }
                 row[c + i] = 1.0;
             }

@@ -62,7 +62,11 @@ impl Tape {
                 }
             }
         }
-        let kind = if abs { "batched_vec_mat_abs" } else { "batched_vec_mat" };
+        let kind = if abs {
+            "batched_vec_mat_abs"
+        } else {
+            "batched_vec_mat"
+        };
         self.push(out, Op::BatchedVecMat(q, w, abs), kind)
     }
 
@@ -129,10 +133,18 @@ pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
                     .zip(gs.chunks_exact(e))
                     .zip(sl(wv).chunks_exact(ne))
                 {
-                    for ((di, &qi), wi) in drow.chunks_exact_mut(e).zip(qrow).zip(wrow.chunks_exact(e)) {
+                    for ((di, &qi), wi) in
+                        drow.chunks_exact_mut(e).zip(qrow).zip(wrow.chunks_exact(e))
+                    {
                         if abs {
                             for ((d, &g), &wv) in di.iter_mut().zip(grow).zip(wi) {
-                                let sign = if wv > 0.0 { 1.0 } else if wv < 0.0 { -1.0 } else { 0.0 };
+                                let sign = if wv > 0.0 {
+                                    1.0
+                                } else if wv < 0.0 {
+                                    -1.0
+                                } else {
+                                    0.0
+                                };
                                 *d += qi * g * sign;
                             }
                         } else {

@@ -3,7 +3,7 @@
 //!
 //! - `gru_gates`: the gate arithmetic of a GRU cell after its two matrix products.
 
-use super::unary::sigmoid;
+use super::fastmath::{sigmoid, tanh};
 use super::{sl, sl_mut, Acc, Op};
 use crate::tape::Node;
 use crate::{Mat, Real, Tape, Var};
@@ -42,16 +42,46 @@ impl Tape {
                 sl(&self.nodes[h.index()].value),
             );
             let (o, gt) = (sl_mut(&mut out), sl_mut(&mut gates));
-            for i in 0..b {
-                let (a, c, g) = (&gis[i * 3 * hd..], &ghs[i * 3 * hd..], &mut gt[i * 3 * hd..(i + 1) * 3 * hd]);
+            // Row by row, with every block as its own exact-length slice so the inner loop
+            // has no bounds checks and vectorises.
+            for ((((a, c), g), hrow), orow) in gis
+                .chunks_exact(3 * hd)
+                .zip(ghs.chunks_exact(3 * hd))
+                .zip(gt.chunks_exact_mut(3 * hd))
+                .zip(hs.chunks_exact(hd))
+                .zip(o.chunks_exact_mut(hd))
+            {
+                let (ar, a2) = a.split_at(hd);
+                let (az, an) = a2.split_at(hd);
+                let (cr, c2) = c.split_at(hd);
+                let (cz, cn) = c2.split_at(hd);
+                let (gr, g2) = g.split_at_mut(hd);
+                let (gz, gn) = g2.split_at_mut(hd);
+                // Re-slicing to `..hd` tells the compiler every length, so the loop has no
+                // bounds checks and vectorises.
+                let (ar, az, an, cr, cz, cn) = (
+                    &ar[..hd],
+                    &az[..hd],
+                    &an[..hd],
+                    &cr[..hd],
+                    &cz[..hd],
+                    &cn[..hd],
+                );
+                let (gr, gz, gn) = (&mut gr[..hd], &mut gz[..hd], &mut gn[..hd]);
+                let (hrow, orow) = (&hrow[..hd], &mut orow[..hd]);
+                // Simple passes, each a plain loop over one block (these vectorise).
                 for j in 0..hd {
-                    let r = sigmoid(a[j] + c[j]);
-                    let z = sigmoid(a[hd + j] + c[hd + j]);
-                    let n = (a[2 * hd + j] + r * c[2 * hd + j]).tanh();
-                    g[j] = r;
-                    g[hd + j] = z;
-                    g[2 * hd + j] = n;
-                    o[i * hd + j] = n + z * (hs[i * hd + j] - n);
+                    gr[j] = ar[j] + cr[j];
+                    gz[j] = az[j] + cz[j];
+                }
+                gr.iter_mut().for_each(|v| *v = sigmoid(*v));
+                gz.iter_mut().for_each(|v| *v = sigmoid(*v));
+                for j in 0..hd {
+                    gn[j] = an[j] + gr[j] * cn[j];
+                }
+                gn.iter_mut().for_each(|v| *v = tanh(*v));
+                for j in 0..hd {
+                    orow[j] = gn[j] + gz[j] * (hrow[j] - gn[j]);
                 }
             }
         }

@@ -8,6 +8,7 @@
 
 pub(crate) mod batched;
 pub(crate) mod binary;
+pub(crate) mod fastmath;
 pub(crate) mod fused;
 pub(crate) mod index;
 pub(crate) mod matmul;
