@@ -18,6 +18,7 @@ pub(crate) fn exp(x: Real) -> Real {
         // integer, read back with integer arithmetic (no libm call, no saturating float→int
         // conversion, so the loop vectorises).
         const SHIFT: f32 = 12_582_912.0;
+        #[allow(clippy::manual_clamp)] // `clamp` adds a NaN check that stops vectorisation
         let x = x.max(-87.0).min(88.0);
         let shifted = x * std::f32::consts::LOG2_E + SHIFT;
         let k = shifted - SHIFT;
