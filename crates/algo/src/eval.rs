@@ -28,6 +28,8 @@ pub struct EvalSummary {
     pub captures_mean: f64,
     /// Mean mis-captures (predator–prey).
     pub mis_captures_mean: f64,
+    /// Fraction of battles won (SMAC-lite; 0 elsewhere).
+    pub win_rate: f64,
 }
 
 /// Runs `episodes` greedy episodes with environment seeds derived from `seed`.
@@ -65,6 +67,7 @@ pub fn evaluate(
         ep_length_mean: mean(&|s| s.len as f64),
         captures_mean: mean(&|s| s.info.captures as f64),
         mis_captures_mean: mean(&|s| s.info.mis_captures as f64),
+        win_rate: mean(&|s| s.info.battle_won as u8 as f64),
     })
 }
 

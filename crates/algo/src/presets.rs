@@ -13,6 +13,38 @@ use crate::overrides::merge;
 const BASES: &[(&str, &str)] = &[
     ("matrix-ovi", include_str!("../presets/matrix-ovi.toml")),
     ("pred-prey", include_str!("../presets/pred-prey.toml")),
+    ("smaclite", include_str!("../presets/smaclite.toml")),
+];
+
+/// SMAC-lite maps with a preset per algorithm (`smaclite-MAP/ALGO`).
+pub const SMACLITE_MAPS: [&str; 9] = [
+    "3m",
+    "8m",
+    "2s3z",
+    "3s5z",
+    "5m_vs_6m",
+    "3s_vs_4z",
+    "3s_vs_5z",
+    "8m_vs_9m",
+    "10m_vs_11m",
+];
+
+/// `(ALGO, algorithm TOML)` of the SMAC-lite presets (shared by every map).
+const SMACLITE_ALGOS: &[(&str, &str)] = &[
+    ("vdn", include_str!("../presets/smaclite/vdn.toml")),
+    ("qmix", include_str!("../presets/smaclite/qmix.toml")),
+    ("qplex", include_str!("../presets/smaclite/qplex.toml")),
+    ("cw-qmix", include_str!("../presets/smaclite/cw-qmix.toml")),
+    ("ow-qmix", include_str!("../presets/smaclite/ow-qmix.toml")),
+    ("qtran", include_str!("../presets/smaclite/qtran.toml")),
+    (
+        "qmix-ovi",
+        include_str!("../presets/smaclite/qmix-ovi.toml"),
+    ),
+    (
+        "qplex-ovi",
+        include_str!("../presets/smaclite/qplex-ovi.toml"),
+    ),
 ];
 
 /// `(ENV/ALGO, algorithm TOML)`.
@@ -88,12 +120,22 @@ const ALGOS: &[(&str, &str)] = &[
 ];
 
 /// Every preset name, in order.
-pub fn names() -> impl Iterator<Item = &'static str> {
-    ALGOS.iter().map(|(n, _)| *n)
+pub fn names() -> impl Iterator<Item = String> {
+    ALGOS
+        .iter()
+        .map(|(n, _)| n.to_string())
+        .chain(SMACLITE_MAPS.iter().flat_map(|m| {
+            SMACLITE_ALGOS
+                .iter()
+                .map(move |(a, _)| format!("smaclite-{m}/{a}"))
+        }))
 }
 
 /// The merged TOML table of a preset.
 pub fn table(name: &str) -> Result<toml::Table, ConfigError> {
+    if let Some(rest) = name.strip_prefix("smaclite-") {
+        return smaclite_table(name, rest);
+    }
     let (_, algo) = ALGOS
         .iter()
         .find(|(n, _)| *n == name)
@@ -106,6 +148,31 @@ pub fn table(name: &str) -> Result<toml::Table, ConfigError> {
     let mut table: toml::Table = base.parse().expect("built-in presets parse");
     let over: toml::Table = algo.parse().expect("built-in presets parse");
     merge(&mut table, over);
+    Ok(table)
+}
+
+fn smaclite_table(name: &str, rest: &str) -> Result<toml::Table, ConfigError> {
+    let unknown = || ConfigError::UnknownPreset(name.to_string());
+    let (map, algo) = rest.split_once('/').ok_or_else(unknown)?;
+    if !SMACLITE_MAPS.contains(&map) {
+        return Err(unknown());
+    }
+    let (_, algo_toml) = SMACLITE_ALGOS
+        .iter()
+        .find(|(a, _)| *a == algo)
+        .ok_or_else(unknown)?;
+    let (_, base) = BASES
+        .iter()
+        .find(|(n, _)| *n == "smaclite")
+        .expect("smaclite base");
+    let mut table: toml::Table = base.parse().expect("built-in presets parse");
+    if let Some(toml::Value::Table(env)) = table.get_mut("env") {
+        env.insert("map".into(), toml::Value::String(map.to_string()));
+    }
+    merge(
+        &mut table,
+        algo_toml.parse().expect("built-in presets parse"),
+    );
     Ok(table)
 }
 

@@ -136,6 +136,13 @@ pub fn create_run_dir(cfg: &Config, dir: &Path, force: bool) -> Result<(), RunEr
 /// Reads a run directory's `config.toml`.
 pub fn read_run_config(dir: &Path) -> Result<Config, RunError> {
     let path = dir.join("config.toml");
+    if !path.exists() {
+        // A wrong directory is the user's input, not an I/O failure.
+        return Err(RunError::Corrupt {
+            path: dir.to_path_buf(),
+            message: "not a run directory (no config.toml)".into(),
+        });
+    }
     let text = fs::read_to_string(&path).map_err(io_err(&path))?;
     Ok(Config::from_toml_str(&text, &path.display().to_string())?)
 }
@@ -344,6 +351,12 @@ impl Run {
             "test_ep_length_mean".into(),
             Value::from(mean(&|s| s.len as f64)),
         );
+        if matches!(self.cfg.env, EnvConfig::Smaclite(_)) {
+            line.insert(
+                "test_battle_won_mean".into(),
+                Value::from(mean(&|s| s.info.battle_won as u8 as f64)),
+            );
+        }
         if matches!(self.cfg.env, EnvConfig::PredPrey(_)) {
             line.insert(
                 "test_captures_mean".into(),
@@ -389,10 +402,6 @@ impl Run {
 }
 
 fn build_env(cfg: &EnvConfig) -> Result<Box<dyn Env>, RunError> {
-    cfg.build().map_err(|e| {
-        RunError::Config(ConfigError::Invalid {
-            key: e.key().unwrap_or("env").to_string(),
-            message: e.to_string(),
-        })
-    })
+    cfg.build()
+        .map_err(|e| RunError::Config(crate::config::env_error(&e)))
 }

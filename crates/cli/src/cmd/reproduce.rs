@@ -73,6 +73,21 @@ pub enum What {
         #[arg(long, allow_negative_numbers = true)]
         punishment: Option<f64>,
     },
+    /// SMAC-lite maps (Figure 5 style: test win rate against steps). Labelled SMAC-lite.
+    Smaclite {
+        /// Shared options.
+        #[command(flatten)]
+        common: Common,
+        /// Comma-separated maps (default `3m,3s_vs_4z`).
+        #[arg(long, default_value = "3m,3s_vs_4z")]
+        maps: String,
+        /// Comma-separated algorithms (default `qmix,qmix-ovi`).
+        #[arg(long, default_value = "qmix,qmix-ovi")]
+        algos: String,
+        /// Environment steps per run (default: the preset's 2M).
+        #[arg(long)]
+        steps: Option<u64>,
+    },
     /// QMIX-OVI and QPLEX-OVI for β ∈ {0.01, 0.1, 0.3, 0.5, 0.7}.
     BetaAblation {
         /// Shared options.
@@ -134,7 +149,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 .out
                 .clone()
                 .unwrap_or_else(|| "runs/reproduce-matrix-game".into());
-            let results = sweep_groups(groups, &common, &out, "Matrix game: greedy test return")?;
+            let results = sweep_groups(
+                groups,
+                &common,
+                &out,
+                "Matrix game: greedy test return",
+                RETURN,
+            )?;
             print_tables(&out, &results, &["qmix-ovi", "qplex-ovi"])?;
             Ok(())
         }
@@ -164,7 +185,41 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 .out
                 .clone()
                 .unwrap_or_else(|| "runs/reproduce-pred-prey".into());
-            sweep_groups(groups, &common, &out, "Predator-prey: test return")?;
+            sweep_groups(groups, &common, &out, "Predator-prey: test return", RETURN)?;
+            Ok(())
+        }
+        What::Smaclite {
+            common,
+            maps,
+            algos,
+            steps,
+        } => {
+            let mut groups = Vec::new();
+            let algos = algo_list(Some(&algos), false)?;
+            for map in maps.split(',').map(str::trim) {
+                if !ovi_algo::presets::SMACLITE_MAPS.contains(&map) {
+                    return Err(CliError::input(format!(
+                        "--maps: unknown map `{map}` (one of {})",
+                        ovi_algo::presets::SMACLITE_MAPS.join(", ")
+                    )));
+                }
+                for a in &algos {
+                    let mut o = common.set.clone();
+                    if let Some(s) = steps {
+                        o.push(format!("run.t_max={s}"));
+                    }
+                    groups.push(Group {
+                        key: format!("{map}/{a}"),
+                        preset: format!("smaclite-{map}/{a}"),
+                        overrides: o,
+                    });
+                }
+            }
+            let out = common
+                .out
+                .clone()
+                .unwrap_or_else(|| "runs/reproduce-smaclite".into());
+            sweep_groups(groups, &common, &out, "SMAC-lite: test win rate", WIN_RATE)?;
             Ok(())
         }
         What::BetaAblation {
@@ -209,7 +264,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 .out
                 .clone()
                 .unwrap_or_else(|| format!("runs/reproduce-beta-ablation-{env_name}").into());
-            let results = sweep_groups(groups, &common, &out, "beta ablation: test return")?;
+            let results =
+                sweep_groups(groups, &common, &out, "beta ablation: test return", RETURN)?;
             beta_figure(&out, &results, &betas)?;
             Ok(())
         }
@@ -259,12 +315,28 @@ fn payoff_override(path: &Path) -> Result<String, CliError> {
     Ok(format!("env.payoff={payoff}"))
 }
 
+/// The metric a figure shows and its axis label.
+struct Metric {
+    key: &'static str,
+    label: &'static str,
+}
+
+const RETURN: Metric = Metric {
+    key: "test_return_mean",
+    label: "test return",
+};
+const WIN_RATE: Metric = Metric {
+    key: "test_battle_won_mean",
+    label: "test win rate",
+};
+
 /// Runs every group × seed, then collects, prints and writes the results and figure.
 fn sweep_groups(
     groups: Vec<Group>,
     common: &Common,
     out: &Path,
     title: &str,
+    metric: Metric,
 ) -> Result<Map<String, Value>, CliError> {
     let mut runs = Vec::new();
     for g in &groups {
@@ -339,7 +411,7 @@ fn sweep_groups(
             .filter(|(r, _)| r.label.starts_with(&format!("{}/", g.key)))
         {
             let m = read_metrics(&r.dir).map_err(|e| CliError::Other(e.into()))?;
-            let c = curve(&m, "test_return_mean");
+            let c = curve(&m, metric.key);
             let last = c.last().map_or(f64::NAN, |p| p.1);
             let mut entry = json!({
                 "seed": r.config.seed,
@@ -376,6 +448,7 @@ fn sweep_groups(
         "algorithms": algorithms,
         "seeds": common.seeds,
         "title": title,
+        "metric": metric.key,
         "machine": machine(),
         "command": std::env::args().collect::<Vec<_>>().join(" "),
     });
@@ -392,7 +465,7 @@ fn sweep_groups(
         &fig,
         &format!("{title} (median ± s.e., {} seeds)", common.seeds),
         "environment steps",
-        "test return",
+        metric.label,
         &series,
     )
     .map_err(|e| CliError::Other(anyhow::anyhow!(e)))?;
