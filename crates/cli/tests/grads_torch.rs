@@ -10,9 +10,9 @@
 //! hundred roundings of the tensor's scale in the worst case. We accept
 //! `|ovi − torch| ≤ 1e-5 · (|torch| + max |torch| over the tensor)`: the second term keeps
 //! near-zero entries of a gradient (where a relative error means nothing) to the scale of
-//! that gradient. Observed differences are ≤ 2e-7 relative, 50× inside the bound, while a
-//! wrong formula (a gate order, a missing `abs`, a stop-gradient in the wrong place) shows
-//! up at 1e-2 or more.
+//! that gradient. Observed differences stay below 1e-6 of it, over 10× inside the bound,
+//! while a wrong formula (a gate order, a missing `abs`, a stop-gradient in the wrong
+//! place) shows up at 1e-2 or more.
 //!
 //! The f64 build computes in float64; against the float32 reference it is held to the
 //! same bound (the reference's own rounding dominates), and against

@@ -27,7 +27,9 @@
 
 mod check;
 mod compute;
+mod inputs;
 mod output;
+mod weights;
 
 use std::path::PathBuf;
 
