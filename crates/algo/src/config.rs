@@ -282,11 +282,7 @@ impl Config {
         let value = toml::Value::Table(table);
         let cfg: Config = serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
-            let inner = e.into_inner().to_string();
-            ConfigError::Invalid {
-                key: if path == "." { String::new() } else { path },
-                message: inner.trim().to_string(),
-            }
+            keyed_error(&path, &e.into_inner().to_string())
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -299,10 +295,7 @@ impl Config {
 
     /// Range checks and compatibility between environment and algorithm.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.env.validate().map_err(|e| ConfigError::Invalid {
-            key: e.key().unwrap_or("env").to_string(),
-            message: e.to_string(),
-        })?;
+        self.env.validate().map_err(|e| env_error(&e))?;
         let l = &self.learner;
         let bad = |key: &str, expected: &str, found: String| {
             Err(ConfigError::Invalid {
@@ -413,6 +406,13 @@ impl Config {
                 message: "expected a positive number of steps, found 0".into(),
             });
         }
+        if r.test_episodes == 0 {
+            // Zero test episodes would log a test return of 0 that no episode earned.
+            return Err(ConfigError::Invalid {
+                key: "run.test_episodes".into(),
+                message: "expected a positive integer, found 0".into(),
+            });
+        }
         if r.test_interval == 0 {
             return Err(ConfigError::Invalid {
                 key: "run.test_interval".into(),
@@ -421,4 +421,53 @@ impl Config {
         }
         Ok(())
     }
+}
+
+/// An environment config error as ours, keyed by its dotted key (ovi-envs' message already
+/// starts with the key; it is not repeated).
+pub(crate) fn env_error(e: &ovi_envs::ConfigError) -> ConfigError {
+    let key = e.key().unwrap_or("env").to_string();
+    let text = e.to_string();
+    let message = text
+        .strip_prefix(&format!("{key}: "))
+        .unwrap_or(&text)
+        .to_string();
+    ConfigError::Invalid { key, message }
+}
+
+/// A deserialisation error at `path` (serde_path_to_error's, `.` for the top level) as a
+/// keyed error. The `[env]` table is read by ovi-envs, whose messages carry their own key
+/// (`env.kind: …`) or only `env: ` under the path `env`; an unknown field is named with its
+/// table (`env.bogus`), and toml's trailing "in `key`" line is dropped.
+fn keyed_error(path: &str, inner: &str) -> ConfigError {
+    let mut key = if path == "." { "" } else { path }.to_string();
+    let mut message = inner
+        .lines()
+        .filter(|l| !(l.starts_with("in `") && l.ends_with('`')))
+        .collect::<Vec<_>>()
+        .join("\n")
+        .trim()
+        .to_string();
+    if key.is_empty() || key == "env" {
+        if let Some((k, rest)) = message.split_once(": ") {
+            if k == "env" || k.starts_with("env.") {
+                key = k.to_string();
+                message = rest.to_string();
+            }
+        }
+    }
+    let unknown = message
+        .strip_prefix("unknown field `")
+        .and_then(|r| r.split('`').next())
+        .map(str::to_string);
+    if let Some(field) = unknown {
+        if key.rsplit('.').next() != Some(field.as_str()) {
+            key = if key.is_empty() {
+                field
+            } else {
+                format!("{key}.{field}")
+            };
+        }
+    }
+    ConfigError::Invalid { key, message }
 }

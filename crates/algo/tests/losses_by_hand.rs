@@ -152,6 +152,7 @@ impl Hand {
                 .collect(),
             rewards: self.rewards[e].iter().map(|&r| r as f32).collect(),
             terminated: self.terminated[e],
+            noise: None,
         }
     }
 
@@ -453,7 +454,7 @@ impl<'a> Reference<'a> {
                 self.q_jt(&self.target, &self.tqc, &a_next, e, t + 1)
             }
             Algo::Qtran => self.qtran_q(&self.target, &self.thid, &a_next, e, t + 1),
-            Algo::TabularOvi => unreachable!(),
+            Algo::TabularOvi | Algo::Maven => unreachable!(),
         };
         let done = self.h.terminal(e, t) as u8 as f64;
         self.h.rewards[e][t] + GAMMA * (1.0 - done) * next
@@ -606,7 +607,7 @@ impl<'a> Reference<'a> {
                     ]
                 }
             }
-            Algo::TabularOvi => unreachable!(),
+            Algo::TabularOvi | Algo::Maven => unreachable!(),
         };
         if self.l.algo != Algo::Qtran {
             diag.push(("q_tot_mean", mean(&|e, t| q_tot(e, t))));
@@ -900,6 +901,7 @@ fn tabular_ovi_sweep_applies_eq_3_and_eq_4_in_order() {
             actions: vec![a[0] as u16, a[1] as u16],
             rewards: vec![payoff[a[0]][a[1]] as f32],
             terminated: true,
+            noise: None,
         })
         .collect();
     let batch = Batch::from_episodes(&eps.iter().collect::<Vec<_>>(), spec);

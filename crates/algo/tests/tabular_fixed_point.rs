@@ -58,6 +58,7 @@ fn train_uniform(beta: f64, seed: u64) -> ([[f64; 3]; 2], Vec<f64>) {
         actions: vec![0, 0],
         rewards: vec![0.0],
         terminated: true,
+        noise: None,
     };
     let template = Batch::from_episodes(&vec![&one; PER_BATCH], spec());
     let mut tab = TabularOvi::new(spec(), ALPHA, beta);
