@@ -27,10 +27,17 @@ pub struct Cli {
 pub enum Command {
     /// Train a learner into a run directory (or resume one).
     Train(cmd::train::Args),
+    /// Measure the training loop's speed (steps and updates per second) and memory.
+    BenchTrain(cmd::bench_train::Args),
     /// Greedy evaluation of a run's last checkpoint, as JSON (matrix games: learned tables).
     Eval(cmd::eval::Args),
     /// Reproduce the paper's experiments (matrix game, predator-prey, beta ablation).
     Reproduce(cmd::reproduce::Args),
+    /// Expand a grid of configs × seeds into run directories; run them here or emit Slurm
+    /// / command-list job files.
+    Sweep(cmd::sweep::Args),
+    /// Summarise a sweep: median and standard error per grid point, summary.json, figure.
+    Aggregate(cmd::aggregate::Args),
     /// Redraw figures from run directories or reproduce outputs.
     Plot(cmd::plot_cmd::Args),
     /// List the built-in presets, or print one.
@@ -60,8 +67,11 @@ where
     let result = match cli.command {
         Command::Train(a) => cmd::train::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::BenchTrain(a) => cmd::bench_train::run(a),
         Command::Presets(a) => cmd::presets::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Sweep(a) => cmd::sweep::run(a),
+        Command::Aggregate(a) => cmd::aggregate::run(a),
         Command::Plot(a) => cmd::plot_cmd::run(a),
         Command::Grads(a) => cmd::grads::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),

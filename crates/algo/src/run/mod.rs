@@ -15,7 +15,6 @@ mod metrics;
 pub use checkpoint::{load_checkpoint, RunState, CHECKPOINT_DIR};
 pub use learner_any::AnyLearner;
 
-use crate::batch::Batch;
 use crate::buffer::ReplayBuffer;
 use crate::config::Config;
 use crate::error::ConfigError;
@@ -147,8 +146,23 @@ pub fn read_run_config(dir: &Path) -> Result<Config, RunError> {
     Ok(Config::from_toml_str(&text, &path.display().to_string())?)
 }
 
+/// Wall-clock seconds spent in each part of the loop (not saved in checkpoints).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Timing {
+    /// Collecting training episodes (environment steps and acting).
+    pub collect_s: f64,
+    /// Gradient updates (batch assembly, forward, backward, optimiser).
+    pub train_s: f64,
+    /// Test episodes, metrics lines and checkpoints.
+    pub test_s: f64,
+}
+
 /// A run in progress: its config, learner, buffer, counters and files.
 pub struct Run {
+    /// Where the time went.
+    pub timing: Timing,
+    /// Skip gradient updates (collect only; for measuring the buffer and the runner).
+    pub collect_only: bool,
     /// The config.
     pub cfg: Config,
     /// The learner.
@@ -167,22 +181,10 @@ pub struct Run {
 impl Run {
     /// A fresh run of `cfg` in the (already created) directory `dir`.
     pub fn start(cfg: Config, dir: &Path) -> Result<Run, RunError> {
-        let env = build_env(&cfg.env)?;
-        let test_env = build_env(&cfg.env)?;
-        let learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
+        let run = Run::start_without_files(cfg, dir)?;
         let metrics = dir.join("metrics.jsonl");
         File::create(&metrics).map_err(io_err(&metrics))?;
-        Ok(Run {
-            buffer: ReplayBuffer::new(cfg.learner.buffer_size),
-            learner,
-            state: RunState::default(),
-            dir: dir.to_path_buf(),
-            env,
-            test_env,
-            acc: Accumulator::default(),
-            last_test_return: f64::NAN,
-            cfg,
-        })
+        Ok(run)
     }
 
     /// Reopens the run in `dir` at its last checkpoint; `metrics.jsonl` is cut back to what
@@ -218,6 +220,8 @@ impl Run {
         let test_env = build_env(&cfg.env)?;
         let learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
         Ok(Run {
+            timing: Timing::default(),
+            collect_only: false,
             buffer: ReplayBuffer::new(cfg.learner.buffer_size),
             learner,
             state: RunState::default(),
@@ -273,32 +277,41 @@ impl Run {
 
     /// One training episode, one update, and a log point / checkpoint when due.
     pub fn step(&mut self) -> Result<(), RunError> {
+        let t0 = std::time::Instant::now();
         let seed = self.cfg.seed;
-        let k = self.state.episode;
-        let eps = self.schedule().at(self.state.t_env);
-        let mut rng = seeds::rng(seed, Stream::Explore, k);
-        let (ep, stats) = {
-            let mut actor = self.learner.actor();
-            run_episode(
-                self.env.as_mut(),
-                actor.as_mut(),
-                seeds::derive(seed, Stream::Env, k),
-                eps,
-                &mut rng,
-            )?
-        };
-        self.state.t_env += stats.len as u64;
-        self.state.episode += 1;
-        self.acc.episode(stats.ret);
-        self.buffer.push(ep);
+        // A rollout of `batch_size_run` episodes (pymarl's parallel runner; 1 by default).
+        let rollout = self.cfg.learner.batch_size_run;
+        for _ in 0..rollout {
+            let k = self.state.episode;
+            let eps = self.schedule().at(self.state.t_env);
+            let mut rng = seeds::rng(seed, Stream::Explore, k);
+            let (ep, stats) = {
+                let mut actor = self.learner.actor();
+                run_episode(
+                    self.env.as_mut(),
+                    actor.as_mut(),
+                    seeds::derive(seed, Stream::Env, k),
+                    eps,
+                    &mut rng,
+                )?
+            };
+            self.state.t_env += stats.len as u64;
+            self.state.episode += 1;
+            self.acc.episode(stats.ret);
+            self.buffer.push(ep);
+        }
+        // MAVEN's learned z sampler trains on the rollout before the learner step.
+        let newest = self.buffer.len() - rollout;
+        self.learner.end_rollout(self.buffer.iter().skip(newest));
         let bs = self.cfg.learner.batch_size;
-        if self.buffer.can_sample(bs) {
+        let t1 = std::time::Instant::now();
+        self.timing.collect_s += (t1 - t0).as_secs_f64();
+        if self.buffer.can_sample(bs) && !self.collect_only {
             let mut srng = seeds::rng(seed, Stream::Sample, self.state.updates);
             let episodes = self.buffer.sample(bs, &mut srng);
-            let batch = Batch::from_episodes(&episodes, self.env.spec());
             let report = self
                 .learner
-                .train(&batch, self.state.episode)
+                .train_episodes(&episodes, self.env.spec(), self.state.episode)
                 .map_err(|e| RunError::NonFinite {
                     update: self.state.updates,
                     t_env: self.state.t_env,
@@ -308,6 +321,8 @@ impl Run {
             self.state.updates += 1;
             self.acc.update(&report);
         }
+        let t2 = std::time::Instant::now();
+        self.timing.train_s += (t2 - t1).as_secs_f64();
         let r = self.cfg.run.clone();
         if self.state.t_env - self.state.last_test_t >= r.test_interval
             || self.state.t_env >= r.t_max
@@ -319,21 +334,14 @@ impl Run {
                 self.checkpoint()?;
             }
         }
+        self.timing.test_s += t2.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// Greedy test episodes and one metrics line.
     fn log_point(&mut self) -> Result<(), RunError> {
         let n = self.cfg.run.test_episodes;
-        let mut tests: Vec<EpisodeStats> = Vec::with_capacity(n);
-        for _ in 0..n {
-            let seed = seeds::derive(self.cfg.seed, Stream::TestEnv, self.state.test_episodes);
-            self.state.test_episodes += 1;
-            let mut actor = self.learner.actor();
-            let mut rng = seeds::rng(0, Stream::Explore, 0); // unused at ε = 0
-            let (_, s) = run_episode(self.test_env.as_mut(), actor.as_mut(), seed, 0.0, &mut rng)?;
-            tests.push(s);
-        }
+        let (tests, zs) = self.test_block(n, false)?;
         let mean =
             |f: &dyn Fn(&EpisodeStats) -> f64| tests.iter().map(f).sum::<f64>() / n.max(1) as f64;
         let test_return = mean(&|s| s.ret);
@@ -367,6 +375,15 @@ impl Run {
                 Value::from(mean(&|s| s.info.mis_captures as f64)),
             );
         }
+        if let Some(k) = self.learner.noise_dim() {
+            // MAVEN: the return per z; with a learned z sampler, a block under uniform z.
+            let smac = matches!(self.cfg.env, EnvConfig::Smaclite(_));
+            crate::maven::test_metrics(&mut line, "test_", &tests, &zs, k, smac);
+            if self.learner.uniform_z_actor().is_some() {
+                let (uni, uni_zs) = self.test_block(n, true)?;
+                crate::maven::test_metrics(&mut line, "test_uni_", &uni, &uni_zs, k, smac);
+            }
+        }
         let path = self.dir.join("metrics.jsonl");
         let mut f = OpenOptions::new()
             .append(true)
@@ -380,6 +397,30 @@ impl Run {
         self.last_test_return = test_return;
         self.state.last_test_return = test_return;
         Ok(())
+    }
+
+    /// `n` greedy test episodes (MAVEN's z uniform when `uniform_z`), with each episode's
+    /// z index when the learner has one.
+    fn test_block(
+        &mut self,
+        n: usize,
+        uniform_z: bool,
+    ) -> Result<(Vec<EpisodeStats>, Vec<Option<usize>>), RunError> {
+        let (mut tests, mut zs) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for _ in 0..n {
+            let seed = seeds::derive(self.cfg.seed, Stream::TestEnv, self.state.test_episodes);
+            self.state.test_episodes += 1;
+            let mut actor = match uniform_z {
+                true => self.learner.uniform_z_actor().expect("a learned z sampler"),
+                false => self.learner.actor(),
+            };
+            // ε = 0: this stream only draws MAVEN's z.
+            let mut rng = seeds::rng(seed, Stream::Explore, 0);
+            let (ep, s) = run_episode(self.test_env.as_mut(), actor.as_mut(), seed, 0.0, &mut rng)?;
+            zs.push(ep.noise.map(|z| crate::maven::argmax(&z)));
+            tests.push(s);
+        }
+        Ok((tests, zs))
     }
 
     /// Writes a checkpoint of the current state.

@@ -1,5 +1,7 @@
 //! One module per subcommand.
 
+pub mod aggregate;
+pub mod bench_train;
 pub mod eval;
 pub mod grads;
 pub mod plot_cmd;
@@ -7,4 +9,5 @@ pub mod presets;
 pub mod render;
 pub mod reproduce;
 pub mod rollout;
+pub mod sweep;
 pub mod train;

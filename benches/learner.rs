@@ -1,0 +1,188 @@
+//! The learner's hot paths at the paper's shapes, matching the ids of the PyTorch baseline
+//! (`../shared/bench/torch_baseline.py` sections b and d) where it has them:
+//!
+//! - `agent/bptt/smac8m`: the GRU agent unrolled over T = 120 for 256 rows (32 episodes × 8
+//!   agents), input 102, hidden 64, |A| 14; forward + backward of a Q-learning-style loss.
+//! - `learner/qmix_step/smac8m`: one full QMIX update on a synthetic batch of 32 episodes ×
+//!   120 steps (agent and target unrolls, mixers, loss, backward, clipping, RMSprop).
+//! - `learner/qmix_ovi_step/predprey`: one QMIX-OVI update on 32 episodes × 200 steps of
+//!   predator–prey shape (no PyTorch counterpart in the baseline script).
+//! - `machine/peak`: the machine's f32 peak (an AVX-512 FMA loop) and matrixmultiply on a
+//!   1024² square, for the fraction-of-peak figures of docs/07-performance.md.
+//!
+//! Throughput is in rows (samples) for the agent, in updates for learner steps, and in
+//! floating-point operations for `machine/peak`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use ndarray::Array2;
+use ovi_algo::batch::Batch;
+use ovi_algo::buffer::{Episode, Packed};
+use ovi_algo::config::{Algo, LearnerConfig};
+use ovi_algo::Learner;
+use ovi_envs::EnvSpec;
+use ovi_mixers::RnnAgent;
+use ovi_nn::{init, ParamStore};
+use ovi_tape::{Mat, Real, Tape};
+use rand::Rng;
+use std::hint::black_box;
+use std::time::Duration;
+
+fn synthetic_batch(spec: EnvSpec, episodes: usize, binary: bool, seed: u64) -> Batch {
+    let mut rng = init::rng(seed);
+    let (n, a, t) = (spec.n_agents, spec.n_actions, spec.episode_limit);
+    let value = |rng: &mut init::NnRng| -> f32 {
+        if binary {
+            (rng.random::<f32>() < 0.1) as u8 as f32
+        } else {
+            rng.random_range(-1.0..1.0)
+        }
+    };
+    let eps: Vec<Episode> = (0..episodes)
+        .map(|_| Episode {
+            len: t,
+            n_agents: n,
+            obs: Packed::new(
+                &(0..(t + 1) * n * spec.obs_dim)
+                    .map(|_| value(&mut rng))
+                    .collect::<Vec<_>>(),
+            ),
+            state: Packed::new(
+                &(0..(t + 1) * spec.state_dim)
+                    .map(|_| value(&mut rng))
+                    .collect::<Vec<_>>(),
+            ),
+            avail: Packed::new(&vec![1.0; (t + 1) * n * a]),
+            actions: (0..t * n).map(|_| rng.random_range(0..a) as u16).collect(),
+            rewards: (0..t).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            terminated: false,
+            noise: None,
+        })
+        .collect();
+    let refs: Vec<&Episode> = eps.iter().collect();
+    Batch::from_episodes(&refs, spec)
+}
+
+const SMAC8M: EnvSpec = EnvSpec {
+    n_agents: 8,
+    n_actions: 14,
+    obs_dim: 80,
+    state_dim: 168,
+    episode_limit: 120,
+};
+const PREDPREY: EnvSpec = EnvSpec {
+    n_agents: 8,
+    n_actions: 6,
+    obs_dim: 75,
+    state_dim: 300,
+    episode_limit: 200,
+};
+
+fn agent_bptt(c: &mut Criterion) {
+    let mut g = c.benchmark_group("agent/bptt");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    let (rows, inp, hidden, na, steps) = (256, 102, 64, 14, 120);
+    let mut rng = init::rng(0);
+    let mut store = ParamStore::new();
+    let agent = RnnAgent::new(&mut store, "agent", inp, hidden, na, &mut rng);
+    let inputs: Vec<Mat> = (0..steps)
+        .map(|_| Array2::from_shape_simple_fn((rows, inp), || rng.random_range(-1.0..1.0 as Real)))
+        .collect();
+    let actions: Vec<Vec<usize>> = (0..steps)
+        .map(|_| (0..rows).map(|_| rng.random_range(0..na)).collect())
+        .collect();
+    let targets: Vec<Mat> = (0..steps)
+        .map(|_| Array2::from_shape_simple_fn((rows, 1), || rng.random_range(-1.0..1.0 as Real)))
+        .collect();
+    let mut t = Tape::new();
+    g.throughput(Throughput::Elements((rows * steps) as u64));
+    g.bench_function("smac8m", |b| {
+        b.iter(|| {
+            t.clear();
+            let p = store.bind(&mut t);
+            let mut h = t.constant(Mat::zeros((rows, hidden)));
+            let mut sq = Vec::with_capacity(steps);
+            for k in 0..steps {
+                let x = t.constant_view(inputs[k].view());
+                let (q, h2) = agent.forward(&mut t, &p, x, h);
+                h = h2;
+                let chosen = t.gather(q, &actions[k]);
+                let y = t.constant_view(targets[k].view());
+                let d = t.sub(chosen, y);
+                sq.push(t.square(d));
+            }
+            let all = t.concat_rows(&sq);
+            let loss = t.mean(all);
+            t.backward(loss);
+            black_box(store.grads(&t, &p));
+        })
+    });
+    g.finish();
+}
+
+fn learner_steps(c: &mut Criterion) {
+    let mut g = c.benchmark_group("learner");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    g.throughput(Throughput::Elements(1));
+    for (id, algo, spec, binary) in [
+        ("qmix_step/smac8m", Algo::Qmix, SMAC8M, false),
+        ("qmix_ovi_step/predprey", Algo::QmixOvi, PREDPREY, true),
+    ] {
+        let batch = synthetic_batch(spec, 32, binary, 1);
+        let cfg = LearnerConfig {
+            algo,
+            ..LearnerConfig::default()
+        };
+        let mut learner = Learner::new(&cfg, spec, &mut init::rng(2));
+        g.bench_function(id, |b| {
+            b.iter(|| black_box(learner.train(&batch, 0).expect("finite")))
+        });
+    }
+    g.finish();
+}
+
+/// 16 independent AVX-512 FMA chains: 16 × 16 lanes × 2 flops per iteration.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_loop(iters: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm512_set1_ps(0.0); 16];
+    let a = _mm512_set1_ps(0.999_999);
+    let b = _mm512_set1_ps(1e-7);
+    for _ in 0..iters {
+        for x in acc.iter_mut() {
+            *x = _mm512_fmadd_ps(*x, a, b);
+        }
+    }
+    let mut s = _mm512_setzero_ps();
+    for x in acc {
+        s = _mm512_add_ps(s, x);
+    }
+    _mm512_reduce_add_ps(s)
+}
+
+fn machine_peak(c: &mut Criterion) {
+    let mut g = c.benchmark_group("machine/peak");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        let iters = 1 << 20;
+        g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
+        // SAFETY: the CPU supports AVX-512F (checked just above).
+        g.bench_function("fma_avx512_f32", |b| {
+            b.iter(|| black_box(unsafe { fma_loop(black_box(iters)) }))
+        });
+    }
+    let n = 1024;
+    let mut rng = init::rng(3);
+    let x = Array2::from_shape_simple_fn((n, n), || rng.random_range(-1.0..1.0f32));
+    let y = Array2::from_shape_simple_fn((n, n), || rng.random_range(-1.0..1.0f32));
+    let mut z = Array2::<f32>::zeros((n, n));
+    g.throughput(Throughput::Elements((2 * n * n * n) as u64));
+    g.bench_function("sgemm_1024", |b| {
+        b.iter(|| ndarray::linalg::general_mat_mul(1.0, &x, &y, 0.0, &mut z));
+    });
+    g.finish();
+}
+
+criterion_group!(benches, agent_bptt, learner_steps, machine_peak);
+criterion_main!(benches);
