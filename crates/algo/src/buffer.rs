@@ -106,6 +106,10 @@ pub struct Episode {
     pub rewards: Vec<f32>,
     /// Whether the last step reached a true terminal state (not a time-limit truncation).
     pub terminated: bool,
+    /// The latent the actor conditioned the whole episode on (MAVEN's one-hot z, drawn once
+    /// before the first action; the reference keeps it at slot t = 0 only); `None` for
+    /// learners without one.
+    pub noise: Option<Vec<f32>>,
 }
 
 impl Episode {
@@ -116,6 +120,7 @@ impl Episode {
             + self.avail.heap_bytes()
             + self.actions.len() * 2
             + self.rewards.len() * 4
+            + self.noise.as_ref().map_or(0, |z| z.len() * 4)
     }
 
     /// The undiscounted return.
@@ -214,6 +219,7 @@ mod tests {
             actions: vec![0],
             rewards: vec![r],
             terminated: true,
+            noise: None,
         };
         let mut b = ReplayBuffer::new(3);
         for r in 0..5 {

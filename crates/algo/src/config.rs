@@ -31,11 +31,14 @@ pub enum Algo {
     QplexOvi,
     /// Tabular OVI for one-step matrix games (the teaching reference).
     TabularOvi,
+    /// MAVEN: QMIX conditioned on a per-episode latent z with a mutual-information loss
+    /// (maven.md; the z sampler is `learner.maven_z_policy`).
+    Maven,
 }
 
 impl Algo {
     /// Every algorithm, in the order of the paper's tables.
-    pub const ALL: [Algo; 9] = [
+    pub const ALL: [Algo; 10] = [
         Algo::Qmix,
         Algo::Vdn,
         Algo::Qplex,
@@ -45,6 +48,7 @@ impl Algo {
         Algo::QmixOvi,
         Algo::QplexOvi,
         Algo::TabularOvi,
+        Algo::Maven,
     ];
 
     /// The preset name (`qmix-ovi`).
@@ -59,6 +63,7 @@ impl Algo {
             Algo::QmixOvi => "qmix-ovi",
             Algo::QplexOvi => "qplex-ovi",
             Algo::TabularOvi => "tabular-ovi",
+            Algo::Maven => "maven",
         }
     }
 
@@ -96,6 +101,18 @@ pub enum InstructorInput {
     StateObsId,
     /// `[s, onehot(i)]`.
     StateId,
+}
+
+/// How MAVEN draws the episode's latent z (`learner.maven_z_policy`, maven.md §1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZPolicyKind {
+    /// z ~ Uniform{1..K} in training and test (the reference's `noise_bandit = false`).
+    Uniform,
+    /// The hierarchical policy π_z(·|s₀) trained by REINFORCE (`bandit_policy = true`).
+    Hierarchical,
+    /// The returns bandit R̂(s₀, ·) with ε-softmax acting (`bandit_policy = false`).
+    ReturnsBandit,
 }
 
 /// The optimiser (`learner.optimizer`).
@@ -196,6 +213,45 @@ pub struct LearnerConfig {
     pub instructor_hidden: usize,
     /// Tabular OVI learning rate α (Eq. 3/6).
     pub tabular_alpha: f64,
+    /// Episodes collected per learner step (pymarl's `batch_size_run`; every learner).
+    pub batch_size_run: usize,
+    /// MAVEN: K, the length of the one-hot latent z (maven.md §1; default.yaml: 1).
+    pub noise_dim: usize,
+    /// MAVEN: the weight of the MI loss, `L = L_TD + mi_loss·L_MI` (§3; default.yaml: 0.1).
+    pub mi_loss: f64,
+    /// MAVEN: how z is drawn per episode.
+    pub maven_z_policy: ZPolicyKind,
+    /// MAVEN: the discriminator reads a GRU summary of the trajectory (§3).
+    pub rnn_discrim: bool,
+    /// MAVEN: the width of the discriminator's aggregator GRU.
+    pub rnn_agg_size: usize,
+    /// MAVEN: take the aggregator's state at each episode's last real step (off: the
+    /// reference's quirk, the state after the batch's last slot).
+    pub rnn_discrim_last_valid: bool,
+    /// MAVEN: the discriminator's hidden width d.
+    pub discrim_size: usize,
+    /// MAVEN: the discriminator's hidden layers L.
+    pub discrim_layers: usize,
+    /// MAVEN: one-hot greedy actions in place of softmax(Q) in the discriminator's input.
+    pub hard_qs: bool,
+    /// MAVEN: detach the discriminator's input and add `mi_scaler·CE` to the TD targets.
+    pub mi_intrinsic: bool,
+    /// MAVEN: the scale of the intrinsic reward of `mi_intrinsic`.
+    pub mi_scaler: f64,
+    /// MAVEN: β_H of the z policy's loss `−Σ (R − β_H)·log π_z` (§1).
+    pub entropy_scaling: f64,
+    /// MAVEN: z-policy (or bandit) optimiser steps per training rollout.
+    pub bandit_iters: usize,
+    /// MAVEN: FIFO entries drawn (with replacement) per z-policy step.
+    pub bandit_batch: usize,
+    /// MAVEN: capacity of the z policy's FIFO of (s₀, z, R).
+    pub bandit_buffer: usize,
+    /// MAVEN: ε_b of the returns bandit's acting distribution.
+    pub bandit_epsilon: f64,
+    /// MAVEN: the returns bandit's output scale (R̂ = scale·MLP).
+    pub bandit_reward_scaling: f64,
+    /// MAVEN: the returns bandit sees s₀ (off: a vector of ones, a plain bandit).
+    pub bandit_use_state: bool,
 }
 
 impl Default for LearnerConfig {
@@ -235,6 +291,25 @@ impl Default for LearnerConfig {
             instructor_input: InstructorInput::StateObsId,
             instructor_hidden: 64,
             tabular_alpha: 0.1,
+            batch_size_run: 1,
+            noise_dim: 1,
+            mi_loss: 0.1,
+            maven_z_policy: ZPolicyKind::Uniform,
+            rnn_discrim: false,
+            rnn_agg_size: 32,
+            rnn_discrim_last_valid: false,
+            discrim_size: 64,
+            discrim_layers: 3,
+            hard_qs: false,
+            mi_intrinsic: false,
+            mi_scaler: 0.1,
+            entropy_scaling: 0.001,
+            bandit_iters: 8,
+            bandit_batch: 64,
+            bandit_buffer: 512,
+            bandit_epsilon: 0.1,
+            bandit_reward_scaling: 20.0,
+            bandit_use_state: true,
         }
     }
 }
@@ -392,6 +467,7 @@ impl Config {
                 l.adv_hypernet_layers.to_string(),
             );
         }
+        self.validate_maven()?;
         if l.algo == Algo::TabularOvi && !matches!(self.env, EnvConfig::Matrix(_)) {
             return bad(
                 "algo",
@@ -418,6 +494,71 @@ impl Config {
                 key: "run.test_interval".into(),
                 message: "expected a positive number of steps, found 0".into(),
             });
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// The ranges of MAVEN's keys and of `batch_size_run` (maven.md §5).
+    fn validate_maven(&self) -> Result<(), ConfigError> {
+        let l = &self.learner;
+        let bad = |key: &str, expected: &str, found: String| {
+            Err(ConfigError::Invalid {
+                key: format!("learner.{key}"),
+                message: format!("expected {expected}, found {found}"),
+            })
+        };
+        for (key, v) in [
+            ("batch_size_run", l.batch_size_run),
+            ("noise_dim", l.noise_dim),
+            ("rnn_agg_size", l.rnn_agg_size),
+            ("discrim_size", l.discrim_size),
+            ("discrim_layers", l.discrim_layers),
+            ("bandit_batch", l.bandit_batch),
+            ("bandit_buffer", l.bandit_buffer),
+        ] {
+            if v == 0 {
+                return bad(key, "a positive integer", "0".into());
+            }
+        }
+        if l.batch_size_run > l.buffer_size {
+            return bad(
+                "batch_size_run",
+                &format!("at most buffer_size = {}", l.buffer_size),
+                l.batch_size_run.to_string(),
+            );
+        }
+        for (key, v) in [
+            ("mi_loss", l.mi_loss),
+            ("mi_scaler", l.mi_scaler),
+            ("entropy_scaling", l.entropy_scaling),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(key, "a non-negative number", v.to_string());
+            }
+        }
+        if !(l.bandit_epsilon.is_finite() && (0.0..=1.0).contains(&l.bandit_epsilon)) {
+            return bad(
+                "bandit_epsilon",
+                "a number in [0, 1]",
+                l.bandit_epsilon.to_string(),
+            );
+        }
+        if !(l.bandit_reward_scaling.is_finite() && l.bandit_reward_scaling > 0.0) {
+            return bad(
+                "bandit_reward_scaling",
+                "a positive number",
+                l.bandit_reward_scaling.to_string(),
+            );
+        }
+        if l.mi_intrinsic && l.rnn_discrim {
+            // The intrinsic reward is per step; the trajectory discriminator has one CE per episode.
+            return bad(
+                "mi_intrinsic",
+                "false when rnn_discrim = true (the intrinsic reward needs the per-step discriminator)",
+                "true".into(),
+            );
         }
         Ok(())
     }

@@ -130,6 +130,8 @@ pub fn matrix_tables(
             }
         }
         AnyLearner::Deep(l) => deep_tables(l, env, joint_actions, pay),
+        // MAVEN's values depend on z: the tables of z index 0.
+        AnyLearner::Maven(m) => m.matrix_tables(env, joint_actions, pay, 0),
     }
 }
 

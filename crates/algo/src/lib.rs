@@ -26,6 +26,7 @@ pub mod config;
 pub mod error;
 pub mod eval;
 pub mod learner;
+pub mod maven;
 pub mod overrides;
 pub mod presets;
 pub mod run;

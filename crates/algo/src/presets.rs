@@ -45,6 +45,11 @@ const SMACLITE_ALGOS: &[(&str, &str)] = &[
         "qplex-ovi",
         include_str!("../presets/smaclite/qplex-ovi.toml"),
     ),
+    ("maven", include_str!("../presets/smaclite/maven.toml")),
+    (
+        "maven-hier",
+        include_str!("../presets/smaclite/maven-hier.toml"),
+    ),
 ];
 
 /// `(ENV/ALGO, algorithm TOML)`.
@@ -86,6 +91,14 @@ const ALGOS: &[(&str, &str)] = &[
         include_str!("../presets/matrix-ovi/tabular-ovi.toml"),
     ),
     (
+        "matrix-ovi/maven",
+        include_str!("../presets/matrix-ovi/maven.toml"),
+    ),
+    (
+        "matrix-ovi/maven-hier",
+        include_str!("../presets/matrix-ovi/maven-hier.toml"),
+    ),
+    (
         "pred-prey/vdn",
         include_str!("../presets/pred-prey/vdn.toml"),
     ),
@@ -116,6 +129,14 @@ const ALGOS: &[(&str, &str)] = &[
     (
         "pred-prey/qplex-ovi",
         include_str!("../presets/pred-prey/qplex-ovi.toml"),
+    ),
+    (
+        "pred-prey/maven",
+        include_str!("../presets/pred-prey/maven.toml"),
+    ),
+    (
+        "pred-prey/maven-hier",
+        include_str!("../presets/pred-prey/maven-hier.toml"),
     ),
 ];
 

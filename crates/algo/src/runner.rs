@@ -6,7 +6,7 @@ use crate::buffer::{Episode, Packed};
 use ndarray::Array2;
 use ovi_envs::{Env, EnvError, EnvInfo};
 use ovi_tape::{Mat, Real};
-use rand::Rng;
+use rand::{Rng, RngCore};
 
 /// Anything that picks greedy actions from per-agent inputs: the learners' agents.
 pub trait Actor {
@@ -14,6 +14,14 @@ pub trait Actor {
     fn reset(&mut self, n_agents: usize);
     /// Utilities `n × |A|` for the agents' inputs `n × in` at this step.
     fn utilities(&mut self, inputs: &Mat) -> Mat;
+    /// Called once per episode, after [`Actor::reset`] and the environment's reset and
+    /// before the first action, with the initial state `s₀` and the episode's random
+    /// stream: an actor with a per-episode latent (MAVEN's z) draws it here.
+    fn begin_episode(&mut self, _initial_state: &[f32], _rng: &mut dyn RngCore) {}
+    /// The latent this episode is conditioned on, recorded in [`Episode::noise`].
+    fn episode_noise(&self) -> Option<Vec<f32>> {
+        None
+    }
 }
 
 /// The linear ε schedule `ε(T) = max(ε_end, ε_start − T·(ε_start − ε_end)/anneal)`.
@@ -48,7 +56,8 @@ pub struct EpisodeStats {
 
 /// Runs one episode of `env` (reset with `env_seed`) with `actor`, choosing each agent's
 /// action uniformly among its available ones with probability `epsilon` (drawn from
-/// `rng`) and greedily otherwise. Returns the record and its statistics.
+/// `rng`) and greedily otherwise. Returns the record and its statistics. The actor's
+/// per-episode latent, if any, is drawn from `rng` before the first action.
 pub fn run_episode<R: Rng>(
     env: &mut dyn Env,
     actor: &mut dyn Actor,
@@ -60,6 +69,7 @@ pub fn run_episode<R: Rng>(
     let (n, na, od, sd) = (spec.n_agents, spec.n_actions, spec.obs_dim, spec.state_dim);
     env.reset(env_seed);
     actor.reset(n);
+    actor.begin_episode(&env.state(), rng);
     let (mut obs_rec, mut state_rec, mut avail_rec) = (Vec::new(), Vec::new(), Vec::new());
     let (mut actions, mut rewards) = (Vec::new(), Vec::new());
     let mut obs_f = vec![0f32; n * od];
@@ -115,6 +125,7 @@ pub fn run_episode<R: Rng>(
         actions,
         rewards,
         terminated,
+        noise: actor.episode_noise(),
     };
     Ok((
         episode,

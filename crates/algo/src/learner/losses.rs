@@ -113,7 +113,7 @@ pub(crate) fn assemble(
             tape.add(l_qmix, l_central)
         }
         Algo::QmixOvi | Algo::QplexOvi => ovi(l, tape, p, batch, u, &y, y_c, td2, &mut report),
-        Algo::Qtran | Algo::TabularOvi => unreachable!(),
+        Algo::Qtran | Algo::TabularOvi | Algo::Maven => unreachable!(),
     };
     report
         .terms

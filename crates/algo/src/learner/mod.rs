@@ -124,7 +124,8 @@ impl Learner {
                 };
                 Mixer::Qplex(QplexMixer::new(&mut s, "mixer", c, rng))
             }
-            Algo::Qtran | Algo::TabularOvi => Mixer::None,
+            // MAVEN has its own learner (`crate::maven`).
+            Algo::Qtran | Algo::TabularOvi | Algo::Maven => Mixer::None,
         };
         let central = |s: &mut ParamStore, rng: &mut NnRng| Joint::Central {
             agent: RnnAgent::new(s, "central_agent", in_dim, cfg.agent_hidden, na, rng),

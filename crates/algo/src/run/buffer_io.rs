@@ -3,14 +3,20 @@
 //! huge allocation).
 //!
 //! ```text
-//! "OVIBUF01" capacity:u64 count:u64 episode*
+//! "OVIBUF02" capacity:u64 count:u64 episode*
 //! episode = len:u32 n_agents:u32 terminated:u8 obs state avail actions:u16[len·n] rewards:f32[len]
+//!           noise
 //! packed  = 0:u8 len:u64 words:u64[⌈len/64⌉]  |  1:u8 len:u64 values:f32[len]
+//! noise   = 0:u8 (none)  |  1:u8 len:u32 values:f32[len]   (MAVEN's z)
 //! ```
+//!
+//! Files of the first version (`"OVIBUF01"`, episodes without the `noise` field) are still
+//! read; their episodes have no noise.
 
 use crate::buffer::{Episode, Packed, ReplayBuffer};
 
-const MAGIC: &[u8; 8] = b"OVIBUF01";
+const MAGIC: &[u8; 8] = b"OVIBUF02";
+const MAGIC_V1: &[u8; 8] = b"OVIBUF01";
 
 /// Serialises a buffer.
 pub fn encode(buf: &ReplayBuffer, capacity: usize) -> Vec<u8> {
@@ -45,6 +51,15 @@ pub fn encode(buf: &ReplayBuffer, capacity: usize) -> Vec<u8> {
         e.rewards
             .iter()
             .for_each(|r| out.extend_from_slice(&r.to_le_bytes()));
+        match &e.noise {
+            None => out.push(0),
+            Some(z) => {
+                out.push(1);
+                out.extend_from_slice(&(z.len() as u32).to_le_bytes());
+                z.iter()
+                    .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+            }
+        }
     }
     out
 }
@@ -123,9 +138,14 @@ impl Reader<'_> {
 /// Parses a buffer written by [`encode`]; returns it and its capacity.
 pub fn decode(bytes: &[u8]) -> Result<(ReplayBuffer, usize), String> {
     let mut r = Reader { bytes, pos: 0 };
-    if r.take(8, "the magic number")? != MAGIC {
+    let magic = r.take(8, "the magic number")?;
+    let with_noise = if magic == MAGIC {
+        true
+    } else if magic == MAGIC_V1 {
+        false
+    } else {
         return Err("not an ovi replay buffer (bad magic number)".into());
-    }
+    };
     let capacity = r.u64("capacity")? as usize;
     let count = r.u64("episode count")?;
     if count > capacity as u64 {
@@ -154,6 +174,24 @@ pub fn decode(bytes: &[u8]) -> Result<(ReplayBuffer, usize), String> {
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes(c.try_into().expect("4")))
             .collect();
+        let noise = if with_noise {
+            match r.u8(&what)? {
+                0 => None,
+                1 => {
+                    let len = r.u32(&what)?;
+                    let nz = r.count(len as u64, 4, &what)?;
+                    Some(
+                        r.take(nz * 4, &what)?
+                            .chunks_exact(4)
+                            .map(|c| f32::from_le_bytes(c.try_into().expect("4")))
+                            .collect(),
+                    )
+                }
+                t => return Err(format!("{what}: unknown noise tag {t}")),
+            }
+        } else {
+            None
+        };
         buf.push(Episode {
             len,
             n_agents: n,
@@ -163,6 +201,7 @@ pub fn decode(bytes: &[u8]) -> Result<(ReplayBuffer, usize), String> {
             actions,
             rewards,
             terminated,
+            noise,
         });
     }
     if r.pos != bytes.len() {

@@ -272,23 +272,31 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
 }
 
+/// MAVEN, which the paper reports in its text: run by default after the comparison.
+pub const MAVEN_ALGO: &str = "maven";
+
+/// MAVEN with the learned hierarchical z policy: run only when asked for (`--algos`).
+pub const MAVEN_HIER_ALGO: &str = "maven-hier";
+
 fn algo_list(list: Option<&str>, matrix: bool) -> Result<Vec<String>, CliError> {
     let mut all: Vec<&str> = PAPER_ALGOS.to_vec();
+    all.push(MAVEN_ALGO);
     if matrix {
         all.push("tabular-ovi");
     }
+    let accepted: Vec<&str> = all.iter().copied().chain([MAVEN_HIER_ALGO]).collect();
     match list {
         None => Ok(all.iter().map(|s| s.to_string()).collect()),
         Some(l) => l
             .split(',')
             .map(|a| {
                 let a = a.trim();
-                if all.contains(&a) {
+                if accepted.contains(&a) {
                     Ok(a.to_string())
                 } else {
                     Err(CliError::input(format!(
                         "--algos: unknown algorithm `{a}` (one of {})",
-                        all.join(", ")
+                        accepted.join(", ")
                     )))
                 }
             })
