@@ -93,18 +93,19 @@ fn agent_bptt(c: &mut Criterion) {
     let targets: Vec<Mat> = (0..steps)
         .map(|_| Array2::from_shape_simple_fn((rows, 1), || rng.random_range(-1.0..1.0 as Real)))
         .collect();
+    let views: Vec<_> = inputs.iter().map(|m| m.view()).collect();
+    let stacked = ndarray::concatenate(ndarray::Axis(0), &views).expect("equal widths");
     let mut t = Tape::new();
     g.throughput(Throughput::Elements((rows * steps) as u64));
     g.bench_function("smac8m", |b| {
         b.iter(|| {
             t.clear();
             let p = store.bind(&mut t);
-            let mut h = t.constant(Mat::zeros((rows, hidden)));
+            let h0 = t.constant(Mat::zeros((rows, hidden)));
+            let x = t.constant_view(stacked.view());
+            let (qs, _) = agent.unroll(&mut t, &p, x, rows, h0);
             let mut sq = Vec::with_capacity(steps);
-            for k in 0..steps {
-                let x = t.constant_view(inputs[k].view());
-                let (q, h2) = agent.forward(&mut t, &p, x, h);
-                h = h2;
+            for (k, &q) in qs.iter().enumerate() {
                 let chosen = t.gather(q, &actions[k]);
                 let y = t.constant_view(targets[k].view());
                 let d = t.sub(chosen, y);

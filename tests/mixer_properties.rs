@@ -202,3 +202,48 @@ fn instructor_factored_forward_equals_the_full_input_forward() {
     let diff = t.value(a) - t.value(f);
     assert!(diff.iter().all(|d| d.abs() < 1e-5), "{diff:?}");
 }
+
+#[test]
+fn agent_unroll_equals_stepping_forward_values_and_gradients() {
+    use ovi_mixers::RnnAgent;
+    let mut rng = init::rng(4);
+    let mut store = ParamStore::new();
+    let (rows, inp, hidden, na, steps) = (6, 5, 4, 3, 4);
+    let agent = RnnAgent::new(&mut store, "agent", inp, hidden, na, &mut rng);
+    let xs: Vec<Mat> = (0..steps)
+        .map(|_| random_mat(&mut rng, rows, inp, 1.0))
+        .collect();
+    let run = |stacked: bool| {
+        let mut t = Tape::new();
+        let p = store.bind(&mut t);
+        let h0 = t.constant(Mat::zeros((rows, hidden)));
+        let qs = if stacked {
+            let views: Vec<_> = xs.iter().map(|m| m.view()).collect();
+            let x = t.constant(ndarray::concatenate(ndarray::Axis(0), &views).unwrap());
+            agent.unroll(&mut t, &p, x, rows, h0).0
+        } else {
+            let mut h = h0;
+            let mut qs = Vec::new();
+            for x in &xs {
+                let xv = t.constant(x.clone());
+                let (q, h2) = agent.forward(&mut t, &p, xv, h);
+                qs.push(q);
+                h = h2;
+            }
+            qs
+        };
+        let all = t.concat_rows(&qs);
+        let value = t.value(all).clone();
+        let sq = t.square(all);
+        let loss = t.sum(sq);
+        t.backward(loss);
+        (value, store.grads(&t, &p).0)
+    };
+    let ((v1, g1), (v2, g2)) = (run(true), run(false));
+    assert!((&v1 - &v2).iter().all(|d| d.abs() < 1e-6));
+    for (a, b) in g1.iter().zip(&g2) {
+        assert!((a - b)
+            .iter()
+            .all(|d| d.abs() < 1e-5 * (1.0 + b.iter().fold(0.0 as Real, |m, x| m.max(x.abs())))));
+    }
+}

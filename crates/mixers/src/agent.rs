@@ -83,6 +83,42 @@ impl RnnAgent {
         (self.fc2.forward(t, p, h2), h2)
     }
 
+    /// The whole sequence on the tape: `inputs` holds `steps` time steps of `rows` rows each,
+    /// stacked time-major (`steps·rows × in`), and `h0: rows × H` is the initial state.
+    /// Returns the utilities and hidden states of every step.
+    ///
+    /// Only `h·W_hhᵀ` is sequential: `fc1` and the GRU's input products of all steps run as
+    /// one matrix product each, and `fc2` over all hidden states at once — far fewer and
+    /// larger products than stepping [`RnnAgent::forward`] (the same numbers).
+    #[must_use = "returns (q per step, h per step)"]
+    pub fn unroll(
+        &self,
+        t: &mut Tape,
+        p: &Bound,
+        inputs: Var,
+        rows: usize,
+        h0: Var,
+    ) -> (Vec<Var>, Vec<Var>) {
+        let steps = t.shape(inputs).0 / rows.max(1);
+        let x = self.fc1.forward(t, p, inputs);
+        let x = t.relu(x);
+        let gi_all = t.linear(x, p.var(self.rnn.weight_ih), Some(p.var(self.rnn.bias_ih)));
+        let mut h = h0;
+        let mut hs = Vec::with_capacity(steps);
+        for k in 0..steps {
+            let gi = t.slice_rows(gi_all, k * rows, (k + 1) * rows);
+            let gh = t.linear(h, p.var(self.rnn.weight_hh), Some(p.var(self.rnn.bias_hh)));
+            h = t.gru_gates(gi, gh, h);
+            hs.push(h);
+        }
+        let h_all = t.concat_rows(&hs);
+        let q_all = self.fc2.forward(t, p, h_all);
+        let qs = (0..steps)
+            .map(|k| t.slice_rows(q_all, k * rows, (k + 1) * rows))
+            .collect();
+        (qs, hs)
+    }
+
     /// One step without a tape (acting): `(Q, h')`.
     #[must_use = "returns (q, h')"]
     pub fn infer(

@@ -82,7 +82,7 @@ fn dispatch(
         | MaxRows(..) => ops::reduce::vjp(op, g, nodes, acc),
         Softmax(..) | LogSoftmax(..) => ops::softmax::vjp(op, y, g, acc),
         Gather(..) | SelectRows(..) | ConcatCols(_) | ConcatRows(_) | SliceCols(..)
-        | Reshape(_) => ops::index::vjp(op, g, nodes, acc),
+        | SliceRows(..) | Reshape(_) => ops::index::vjp(op, g, nodes, acc),
         BatchedVecMat(..) | RowDot(..) => ops::batched::vjp(op, g, nodes, acc),
         GruGates(..) => ops::fused::vjp(op, g, nodes, acc),
     }

@@ -108,21 +108,23 @@ impl Learner {
     /// no-grad mode, and the greedy actions.
     fn unroll(&self, tape: &mut Tape, p: &Bound, batch: &Batch) -> Unrolled {
         let (b, t, n) = (batch.b, batch.t, batch.spec.n_agents);
-        let inputs: Vec<Var> = (0..=t)
-            .map(|k| tape.constant(batch.agent_inputs(k)))
-            .collect();
-        let (q, h) = unroll_agent(tape, p, &self.nets.agent, &inputs);
+        let stacked: Vec<Mat> = (0..=t).map(|k| batch.agent_inputs(k)).collect();
+        let views: Vec<_> = stacked.iter().map(|m| m.view()).collect();
+        let inputs =
+            tape.constant(ndarray::concatenate(ndarray::Axis(0), &views).expect("equal widths"));
+        let (q, h) = unroll_agent(tape, p, &self.nets.agent, inputs, b * n);
         let qv: Vec<Mat> = q.iter().map(|&v| tape.value(v).clone()).collect();
         let central_agent = match &self.nets.joint {
             Some(Joint::Central { agent, .. }) => Some(agent),
             _ => None,
         };
-        let qc = central_agent.map_or_else(Vec::new, |a| unroll_agent(tape, p, a, &inputs).0);
+        let qc = central_agent.map_or_else(Vec::new, |a| unroll_agent(tape, p, a, inputs, b * n).0);
 
         let prev = tape.set_grad_enabled(false);
         let tp = self.target.bind(tape);
-        let (tq, th) = unroll_agent(tape, &tp, &self.nets.agent, &inputs);
-        let tqc = central_agent.map_or_else(Vec::new, |a| unroll_agent(tape, &tp, a, &inputs).0);
+        let (tq, th) = unroll_agent(tape, &tp, &self.nets.agent, inputs, b * n);
+        let tqc =
+            central_agent.map_or_else(Vec::new, |a| unroll_agent(tape, &tp, a, inputs, b * n).0);
         tape.set_grad_enabled(prev);
 
         let greedy_next = (0..t)
@@ -200,25 +202,17 @@ impl Learner {
     }
 }
 
-/// Unrolls `agent` over the per-step inputs from a zero hidden state:
-/// `(Q_t, h_t)` for every step.
+/// Unrolls `agent` over the inputs of every step (stacked time-major, `rows = B·n` per
+/// step) from a zero hidden state: `(Q_t, h_t)` for every step.
 pub(crate) fn unroll_agent(
     tape: &mut Tape,
     p: &Bound,
     agent: &RnnAgent,
-    inputs: &[Var],
+    inputs: Var,
+    rows: usize,
 ) -> (Vec<Var>, Vec<Var>) {
-    let rows = tape.shape(inputs[0]).0;
-    let mut h = tape.constant(Mat::zeros((rows, agent.hidden())));
-    let mut qs = Vec::with_capacity(inputs.len());
-    let mut hs = Vec::with_capacity(inputs.len());
-    for &x in inputs {
-        let (q, h2) = agent.forward(tape, p, x, h);
-        qs.push(q);
-        hs.push(h2);
-        h = h2;
-    }
-    (qs, hs)
+    let h0 = tape.constant(Mat::zeros((rows, agent.hidden())));
+    agent.unroll(tape, p, inputs, rows, h0)
 }
 
 /// `Qᵢ(τᵢ, aᵢ)` stacked time-major, `len·B × n`, for per-step utilities `qs[k]` (rows

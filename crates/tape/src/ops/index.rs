@@ -137,6 +137,22 @@ impl Tape {
         self.push(out, Op::SliceCols(x, start), "slice_cols")
     }
 
+    /// `Y = X[start..end, :]`, a block of consecutive rows (one time step of a sequence
+    /// stacked time-major). VJP: `∂L/∂X[start..end, :] += G`.
+    #[must_use = "ops return a new node"]
+    pub fn slice_rows(&mut self, x: Var, start: usize, end: usize) -> Var {
+        let (r, c) = self.shape(x);
+        if start > end || end > r {
+            panic!(
+                "ovi-tape: `slice_rows`: {start}..{end} is out of range for {}",
+                self.describe(x)
+            );
+        }
+        let mut out = self.pool.take(end - start, c);
+        sl_mut(&mut out).copy_from_slice(&sl(&self.nodes[x.index()].value)[start * c..end * c]);
+        self.push(out, Op::SliceRows(x, start), "slice_rows")
+    }
+
     /// The same numbers in row-major order as `rows × cols` (e.g. `[B·n, 1] → [B, n]`).
     /// VJP: `G` reshaped back.
     #[must_use = "ops return a new node"]
@@ -221,6 +237,17 @@ pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
                             *d += g;
                         }
                     }
+                }
+            }
+        }
+        Op::SliceRows(x, start) => {
+            let c = nodes[x.index()].value.ncols();
+            if let Some(d) = acc.slot(*x) {
+                for (d, &g) in sl_mut(d)[start * c..start * c + gs.len()]
+                    .iter_mut()
+                    .zip(gs)
+                {
+                    *d += g;
                 }
             }
         }

@@ -66,6 +66,8 @@ pub(crate) enum Op {
     ConcatRows(Vec<Var>),
     /// Saved: the first column of the slice.
     SliceCols(Var, usize),
+    /// Saved: the first row of the slice.
+    SliceRows(Var, usize),
     Reshape(Var),
     /// Whether `|W|` is used in place of `W`.
     BatchedVecMat(Var, Var, bool),
@@ -115,6 +117,7 @@ impl Op {
             | Gather(x, _)
             | SelectRows(x, _)
             | SliceCols(x, _)
+            | SliceRows(x, _)
             | Reshape(x) => f(*x),
             ConcatCols(xs) | ConcatRows(xs) => xs.iter().any(|x| f(*x)),
         }
