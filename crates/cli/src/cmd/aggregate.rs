@@ -1,0 +1,224 @@
+//! `ovi aggregate DIR`: the results of a sweep, per grid point, measured from the runs' own
+//! `metrics.jsonl`: a table of the median and standard error over seeds of the final test
+//! return, `DIR/summary.json`, and `DIR/figure.svg` with one median ± s.e. curve per point.
+//! Runs that have not finished are listed and left out.
+
+use crate::cmd::sweep::SWEEP_JSON;
+use crate::plot::{aggregate, curves, Series};
+use crate::CliError;
+use ovi_algo::run::read_run_config;
+use ovi_algo::sweep::{curve, median, read_metrics, run_status, std_error, RunStatus};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `ovi aggregate`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A sweep directory (written by `ovi sweep`, holding `sweep.json`).
+    pub dir: PathBuf,
+    /// The metric whose last value is the run's result, and whose curve is drawn.
+    #[arg(long, default_value = "test_return_mean")]
+    pub metric: String,
+}
+
+/// The summary file.
+pub const SUMMARY_JSON: &str = "summary.json";
+/// The figure.
+pub const FIGURE: &str = "figure.svg";
+
+/// One run as `sweep.json` lists it.
+struct Member {
+    point: String,
+    seed: u64,
+    dir: PathBuf,
+}
+
+/// Runs `ovi aggregate`.
+pub fn run(args: Args) -> Result<(), CliError> {
+    let (points, members) = read_sweep(&args.dir)?;
+    let mut unfinished = Vec::new();
+    let mut summary = Vec::new();
+    let mut series = Vec::new();
+    println!(
+        "{:<32} {:>7} {:>10} {:>9}  final {} per seed",
+        "point", "seeds", "median", "s.e.", args.metric
+    );
+    for (name, values) in &points {
+        let mut finals = Vec::new();
+        let mut seeds = Vec::new();
+        let mut seed_curves = Vec::new();
+        let of_point: Vec<&Member> = members.iter().filter(|m| &m.point == name).collect();
+        for m in &of_point {
+            let cfg = read_run_config(&m.dir).map_err(CliError::input)?;
+            if run_status(&m.dir, &cfg) != RunStatus::Done {
+                unfinished.push(m.dir.display().to_string());
+                continue;
+            }
+            let metrics = read_metrics(&m.dir).map_err(CliError::input)?;
+            let c = curve(&metrics, &args.metric);
+            let last = c.last().map(|p| p.1).ok_or_else(|| {
+                CliError::input(format!(
+                    "{}: no `{}` in metrics.jsonl",
+                    m.dir.display(),
+                    args.metric
+                ))
+            })?;
+            finals.push(last);
+            seeds.push(json!({ "seed": m.seed, "final": last }));
+            seed_curves.push(c);
+        }
+        let (med, se) = (median(&finals), std_error(&finals));
+        let points_ = aggregate(&seed_curves);
+        println!(
+            "{:<32} {:>7} {} {}  {}",
+            name,
+            format!("{}/{}", finals.len(), of_point.len()),
+            cell(med, 10),
+            cell(se, 9),
+            finals
+                .iter()
+                .map(|f| format!("{f:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        summary.push(PointSummary {
+            name: name.clone(),
+            values: values.clone(),
+            runs: of_point.len(),
+            finished: finals.len(),
+            median: finite(med),
+            std_error: finite(se),
+            seeds,
+            curve: points_.iter().map(|&(t, m, s)| [t, m, s]).collect(),
+        });
+        if !points_.is_empty() {
+            series.push(Series {
+                label: name.clone(),
+                points: points_,
+            });
+        }
+    }
+    if !unfinished.is_empty() {
+        eprintln!(
+            "ovi: {} run(s) not finished, left out:\n  {}",
+            unfinished.len(),
+            unfinished.join("\n  ")
+        );
+    }
+    let doc = Summary {
+        metric: args.metric.clone(),
+        statistic: "median and standard error over seeds of the metric's last value",
+        points: summary,
+        unfinished,
+    };
+    let path = args.dir.join(SUMMARY_JSON);
+    let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
+    ovi_nn::checkpoint::write_atomic(&path, text.as_bytes())
+        .map_err(|e| CliError::Other(e.into()))?;
+    if series.is_empty() {
+        return Err(CliError::input(format!(
+            "{}: no finished run to draw (wrote {})",
+            args.dir.display(),
+            path.display()
+        )));
+    }
+    let fig = args.dir.join(FIGURE);
+    curves(
+        &fig,
+        &format!("{} by grid point (median ± s.e. over seeds)", args.metric),
+        "environment steps",
+        &args.metric,
+        &series,
+    )
+    .map_err(|e| CliError::Other(anyhow::anyhow!(e)))?;
+    eprintln!("ovi: wrote {} and {}", path.display(), fig.display());
+    Ok(())
+}
+
+/// `summary.json`, fields in this order.
+#[derive(serde::Serialize)]
+struct Summary {
+    /// The metric summarised.
+    metric: String,
+    /// What `median` and `std_error` are.
+    statistic: &'static str,
+    /// One entry per grid point, in `sweep.json`'s order.
+    points: Vec<PointSummary>,
+    /// Run directories left out because they have not finished.
+    unfinished: Vec<String>,
+}
+
+/// The result of one grid point.
+#[derive(serde::Serialize)]
+struct PointSummary {
+    name: String,
+    values: Value,
+    runs: usize,
+    finished: usize,
+    median: Value,
+    std_error: Value,
+    /// `{seed, final}` of every finished run.
+    seeds: Vec<Value>,
+    /// `[t_env, median, std_error]` at every log point.
+    curve: Vec<[f64; 3]>,
+}
+
+/// Reads `sweep.json`: the points `(name, values)` in order, and every run.
+fn read_sweep(dir: &Path) -> Result<(Vec<(String, Value)>, Vec<Member>), CliError> {
+    let path = dir.join(SWEEP_JSON);
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        CliError::input(format!(
+            "{}: not a sweep directory ({SWEEP_JSON}: {e})",
+            dir.display()
+        ))
+    })?;
+    let bad = |what: &str| CliError::input(format!("{}: {what}", path.display()));
+    let doc: Value = serde_json::from_str(&text).map_err(|e| bad(&e.to_string()))?;
+    let points = doc["points"]
+        .as_array()
+        .ok_or_else(|| bad("no `points` array"))?
+        .iter()
+        .map(|p| {
+            let name = p["name"]
+                .as_str()
+                .ok_or_else(|| bad("a point has no name"))?;
+            Ok((name.to_string(), p["values"].clone()))
+        })
+        .collect::<Result<Vec<_>, CliError>>()?;
+    let members = doc["runs"]
+        .as_array()
+        .ok_or_else(|| bad("no `runs` array"))?
+        .iter()
+        .map(|r| {
+            let (Some(point), Some(seed), Some(rel)) =
+                (r["point"].as_str(), r["seed"].as_u64(), r["dir"].as_str())
+            else {
+                return Err(bad("a run lacks `point`, `seed` or `dir`"));
+            };
+            Ok(Member {
+                point: point.to_string(),
+                seed,
+                dir: dir.join(rel),
+            })
+        })
+        .collect::<Result<Vec<_>, CliError>>()?;
+    Ok((points, members))
+}
+
+/// A right-aligned number, `-` for none.
+fn cell(x: f64, width: usize) -> String {
+    if x.is_finite() {
+        format!("{x:>width$.3}")
+    } else {
+        format!("{:>width$}", "-")
+    }
+}
+
+/// A number for JSON (`null` for NaN).
+fn finite(x: f64) -> Value {
+    if x.is_finite() {
+        Value::from(x)
+    } else {
+        Value::Null
+    }
+}

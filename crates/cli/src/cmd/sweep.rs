@@ -1,0 +1,490 @@
+//! `ovi sweep`: a grid of configs × seeds as one run directory each, run here (`--run
+//! local`) or handed to a scheduler (`--emit slurm`, `--emit commands`).
+//!
+//! The sweep directory holds `sweep.json` (the grid, the runs and their status), one
+//! `<point>/seed<k>/` run directory per point and seed with its resolved `config.toml`, and
+//! the emitted `sweep.sbatch` / `commands.txt`. Every emitted command is
+//! `ovi train --config <run>/config.toml --out <run> --resume-or-start`, so a scheduler
+//! that reruns a task, or a sweep restarted after a kill, skips finished runs and resumes
+//! partial ones from their checkpoints; runs are deterministic, so where a run was
+//! executed never changes its `metrics.jsonl`.
+
+use crate::cmd::train::resolve_config;
+use crate::CliError;
+use ovi_algo::run::{create_run_dir, read_run_config};
+use ovi_algo::sweep::{
+    execute, expand, grid_points, run_status, GridAxis, GridPoint, Outcome, SweepRun,
+};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Arguments of `ovi sweep`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The base config: a built-in preset (`ovi presets` lists them).
+    #[arg(long, conflicts_with = "config", required_unless_present = "config")]
+    pub preset: Option<String>,
+    /// The base config: a TOML file.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// A grid axis: a dotted config key and its comma-separated values (repeatable; the
+    /// grid is the product of the axes): `--grid learner.beta=0.1,0.3`.
+    #[arg(long = "grid", value_name = "KEY=V1,V2,...")]
+    pub grid: Vec<String>,
+    /// Override a base config value for every run: `--set run.t_max=300` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Seeds per grid point (seeds 0, 1, …, N−1).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub seeds: u64,
+    /// The sweep directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Run the sweep on this machine.
+    #[arg(long, value_enum, conflicts_with = "emit")]
+    pub run: Option<Where>,
+    /// Runs at a time (`--run local`: default the number of cores; `--emit slurm`: the
+    /// array's limit of simultaneous tasks, default none). Each run is single-threaded.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub jobs: Option<u64>,
+    /// Write job files for a scheduler instead of running (repeatable).
+    #[arg(long, value_enum)]
+    pub emit: Vec<Emit>,
+    /// An extra `#SBATCH` option for `sweep.sbatch` (repeatable): `--sbatch=--time=2:00:00`.
+    #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true)]
+    pub sbatch: Vec<String>,
+    /// No per-run progress lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Where `--run` runs the sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Where {
+    /// On this machine, `--jobs` runs at a time.
+    Local,
+}
+
+/// What `--emit` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emit {
+    /// `sweep.sbatch`: a Slurm job array with one task per run.
+    Slurm,
+    /// `commands.txt`: one `ovi train` command per line (GNU parallel, any scheduler).
+    Commands,
+}
+
+/// The file names inside a sweep directory.
+pub const SWEEP_JSON: &str = "sweep.json";
+/// The Slurm job array.
+pub const SBATCH: &str = "sweep.sbatch";
+/// One command per run.
+pub const COMMANDS: &str = "commands.txt";
+/// The folder of the Slurm tasks' logs (outside the run directories, which a starting
+/// run clears).
+pub const SLURM_LOGS: &str = "slurm";
+
+/// A sweep, expanded: its grid, points and runs.
+struct Plan {
+    base: Value,
+    set: Vec<String>,
+    axes: Vec<GridAxis>,
+    seeds: u64,
+    points: Vec<GridPoint>,
+    runs: Vec<SweepRun>,
+    /// The index of each run's point.
+    point_of: Vec<usize>,
+    /// Each run's directory relative to the sweep directory (`<point>/seed<k>`).
+    rel: Vec<PathBuf>,
+}
+
+/// Runs `ovi sweep`.
+pub fn run(args: Args) -> Result<(), CliError> {
+    let plan = plan(&args)?;
+    check_existing(&plan)?;
+    // Everything is valid: only now is anything written.
+    let out = create_dirs(&plan, &args.out)?;
+    let statuses: Vec<&'static str> = plan
+        .runs
+        .iter()
+        .map(|r| run_status(&r.dir, &r.config).word())
+        .collect();
+    write_sweep_json(&out, &plan, &statuses)?;
+    let say = |s: String| {
+        if !args.quiet {
+            eprintln!("{s}");
+        }
+    };
+    say(format!(
+        "ovi: sweep of {} runs ({} points × {} seeds) in {}",
+        plan.runs.len(),
+        plan.points.len(),
+        plan.seeds,
+        out.display()
+    ));
+    let exe = std::env::current_exe()
+        .map_err(|e| CliError::Other(anyhow::anyhow!("the path of this ovi executable: {e}")))?;
+    for e in &args.emit {
+        let (name, text) = match e {
+            Emit::Slurm => (
+                SBATCH,
+                sbatch_script(&exe, &out, &plan, args.jobs, &args.sbatch),
+            ),
+            Emit::Commands => (COMMANDS, commands(&exe, &out, &plan)),
+        };
+        if e == &Emit::Slurm {
+            // Slurm opens a task's log before the task runs: the folder must exist.
+            let logs = out.join(SLURM_LOGS);
+            std::fs::create_dir_all(&logs)
+                .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", logs.display())))?;
+        }
+        let path = out.join(name);
+        write(&path, text.as_bytes())?;
+        if e == &Emit::Slurm {
+            say(format!(
+                "ovi: wrote {} (submit: sbatch {0})",
+                path.display()
+            ));
+        } else {
+            say(format!(
+                "ovi: wrote {} (e.g. parallel -j 4 < {0})",
+                path.display()
+            ));
+        }
+    }
+    if args.run == Some(Where::Local) {
+        run_local(&out, &plan, statuses, args.jobs, args.quiet)?;
+    } else if args.emit.is_empty() {
+        say("ovi: nothing run; add --run local, or --emit slurm / --emit commands".into());
+    }
+    Ok(())
+}
+
+/// Parses the grid, resolves the base config and expands every run (validated).
+fn plan(args: &Args) -> Result<Plan, CliError> {
+    let axes = args
+        .grid
+        .iter()
+        .map(|g| GridAxis::parse(g))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(CliError::input)?;
+    for (k, a) in axes.iter().enumerate() {
+        if axes[..k].iter().any(|b| b.key == a.key) {
+            return Err(CliError::input(format!(
+                "--grid {}: the key is given twice",
+                a.key
+            )));
+        }
+    }
+    let (cfg, _) = resolve_config(
+        args.preset.as_deref(),
+        args.config.as_deref(),
+        None,
+        &args.set,
+    )
+    .map_err(CliError::input)?;
+    let table: toml::Table = cfg
+        .to_toml_string()
+        .parse()
+        .expect("a serialised config parses");
+    let points = grid_points(&axes);
+    let runs = expand(&table, &points, args.seeds, &args.out).map_err(CliError::input)?;
+    let per_point = args.seeds as usize;
+    let point_of = (0..runs.len()).map(|k| k / per_point).collect();
+    let rel = runs
+        .iter()
+        .map(|r| {
+            r.dir
+                .strip_prefix(&args.out)
+                .expect("runs are under --out")
+                .to_path_buf()
+        })
+        .collect();
+    let base = match (&args.preset, &args.config) {
+        (Some(p), _) => json!({ "preset": p }),
+        (_, Some(c)) => json!({ "config": std::path::absolute(c).unwrap_or(c.clone()) }),
+        _ => unreachable!("clap requires one of --preset and --config"),
+    };
+    Ok(Plan {
+        base,
+        set: args.set.clone(),
+        axes,
+        seeds: args.seeds,
+        points,
+        runs,
+        point_of,
+        rel,
+    })
+}
+
+/// Refuses a sweep directory whose existing runs hold other configs (nothing is written).
+fn check_existing(plan: &Plan) -> Result<(), CliError> {
+    for r in &plan.runs {
+        if !r.dir.exists() {
+            continue;
+        }
+        let empty = std::fs::read_dir(&r.dir)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if empty {
+            continue;
+        }
+        match read_run_config(&r.dir) {
+            Ok(c) if c == r.config => {}
+            Ok(_) => {
+                return Err(CliError::input(format!(
+                    "{}: this run directory holds a different config; remove it or choose \
+                     another --out",
+                    r.dir.display()
+                )))
+            }
+            Err(e) => return Err(CliError::input(e)),
+        }
+    }
+    Ok(())
+}
+
+/// Creates the sweep directory and every new run directory with its `config.toml`;
+/// returns the sweep directory's absolute path.
+fn create_dirs(plan: &Plan, out: &Path) -> Result<PathBuf, CliError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", out.display())))?;
+    for r in &plan.runs {
+        if !r.dir.join("config.toml").exists() {
+            create_run_dir(&r.config, &r.dir, true).map_err(crate::cmd::train::run_error)?;
+        }
+    }
+    out.canonicalize()
+        .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", out.display())))
+}
+
+/// Writes `sweep.json`: the base, overrides, grid, points and every run with its status.
+fn write_sweep_json(out: &Path, plan: &Plan, statuses: &[&str]) -> Result<(), CliError> {
+    let doc = SweepFile {
+        format: "ovi-sweep/1",
+        base: &plan.base,
+        set: &plan.set,
+        grid: plan
+            .axes
+            .iter()
+            .map(|a| AxisEntry {
+                key: &a.key,
+                values: &a.values,
+            })
+            .collect(),
+        seeds: plan.seeds,
+        points: plan
+            .points
+            .iter()
+            .map(|p| PointEntry {
+                name: &p.name,
+                values: p
+                    .values
+                    .iter()
+                    .map(|(k, v)| (k.as_str(), v.as_str()))
+                    .collect(),
+            })
+            .collect(),
+        runs: plan
+            .runs
+            .iter()
+            .enumerate()
+            .map(|(k, r)| RunEntry {
+                task: k,
+                point: &plan.points[plan.point_of[k]].name,
+                seed: r.config.seed,
+                dir: &plan.rel[k],
+                t_max: r.config.run.t_max,
+                status: statuses[k],
+            })
+            .collect(),
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
+    write(&out.join(SWEEP_JSON), text.as_bytes())
+}
+
+/// `sweep.json`, fields in this order.
+#[derive(serde::Serialize)]
+struct SweepFile<'a> {
+    /// `ovi-sweep/1`.
+    format: &'static str,
+    /// `{"preset": NAME}` or `{"config": FILE}`.
+    base: &'a Value,
+    /// The `--set` overrides of every run.
+    set: &'a [String],
+    /// The axes.
+    grid: Vec<AxisEntry<'a>>,
+    /// Seeds per point.
+    seeds: u64,
+    /// The points, in task order.
+    points: Vec<PointEntry<'a>>,
+    /// The runs, in task order (task `k` of the Slurm array is run `k`).
+    runs: Vec<RunEntry<'a>>,
+    /// The command line that wrote the file.
+    command: String,
+}
+
+#[derive(serde::Serialize)]
+struct AxisEntry<'a> {
+    key: &'a str,
+    values: &'a [String],
+}
+
+#[derive(serde::Serialize)]
+struct PointEntry<'a> {
+    name: &'a str,
+    values: std::collections::BTreeMap<&'a str, &'a str>,
+}
+
+#[derive(serde::Serialize)]
+struct RunEntry<'a> {
+    task: usize,
+    point: &'a str,
+    seed: u64,
+    dir: &'a Path,
+    t_max: u64,
+    status: &'a str,
+}
+
+/// `'text'` for a POSIX shell.
+fn sh_quote(text: &str) -> String {
+    format!("'{}'", text.replace('\'', r"'\''"))
+}
+
+/// The `ovi train` command of a run.
+fn train_command(exe: &Path, dir: &Path) -> String {
+    format!(
+        "{} train --config {} --out {} --resume-or-start",
+        sh_quote(&exe.display().to_string()),
+        sh_quote(&dir.join("config.toml").display().to_string()),
+        sh_quote(&dir.display().to_string()),
+    )
+}
+
+/// One command per line, in task order.
+fn commands(exe: &Path, out: &Path, plan: &Plan) -> String {
+    plan.rel
+        .iter()
+        .map(|rel| train_command(exe, &out.join(rel)) + "\n")
+        .collect()
+}
+
+/// A Slurm job array with one single-CPU task per run; task `k` is run `k` of
+/// `sweep.json`. Logs go to `out/slurm/`, outside the run directories.
+fn sbatch_script(
+    exe: &Path,
+    out: &Path,
+    plan: &Plan,
+    jobs: Option<u64>,
+    extra: &[String],
+) -> String {
+    let n = plan.runs.len();
+    let limit = jobs.map_or(String::new(), |j| format!("%{j}"));
+    let logs = out.join(SLURM_LOGS);
+    let mut s = String::new();
+    s.push_str("#!/bin/bash\n");
+    s.push_str(&format!(
+        "#SBATCH --job-name=ovi-sweep\n#SBATCH --array=0-{}{limit}\n",
+        n - 1
+    ));
+    s.push_str("#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n");
+    s.push_str(&format!("#SBATCH --output={}/%A_%a.out\n", logs.display()));
+    for o in extra {
+        s.push_str(&format!("#SBATCH {o}\n"));
+    }
+    s.push_str(&format!(
+        "# Written by `ovi sweep` for {}: task k runs run k of sweep.json. Every task\n\
+         # resumes its run from its checkpoint or starts it, so resubmitting the array (or\n\
+         # one task with --array=K) finishes what an interrupted submission left.\n",
+        out.display()
+    ));
+    s.push_str("set -euo pipefail\n");
+    s.push_str("RUNS=(\n");
+    for k in 0..n {
+        s.push_str(&format!(
+            "  {}\n",
+            sh_quote(&out.join(&plan.rel[k]).display().to_string())
+        ));
+    }
+    s.push_str(")\n");
+    s.push_str("RUN=${RUNS[$SLURM_ARRAY_TASK_ID]}\n");
+    s.push_str(&format!(
+        "exec {} train --config \"$RUN/config.toml\" --out \"$RUN\" --resume-or-start\n",
+        sh_quote(&exe.display().to_string())
+    ));
+    s
+}
+
+/// Runs the sweep here, `jobs` at a time, keeping `sweep.json`'s statuses current.
+fn run_local(
+    out: &Path,
+    plan: &Plan,
+    statuses: Vec<&'static str>,
+    jobs: Option<u64>,
+    quiet: bool,
+) -> Result<(), CliError> {
+    let jobs = jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |j| j as usize,
+    );
+    let todo = statuses.iter().filter(|s| **s != "done").count();
+    if !quiet {
+        eprintln!(
+            "ovi: running {todo} of {} runs here, {jobs} at a time",
+            plan.runs.len()
+        );
+    }
+    let statuses = Mutex::new(statuses);
+    let index_of = |r: &SweepRun| plan.runs.iter().position(|q| q.dir == r.dir);
+    let write_error = Mutex::new(None);
+    let outcomes = execute(&plan.runs, jobs, &|r: &SweepRun, o: &Outcome| {
+        if !quiet {
+            match o {
+                Outcome::Failed(e) => eprintln!("  failed  {}: {e}", r.label),
+                Outcome::AlreadyDone => eprintln!("  done    {} (already)", r.label),
+                Outcome::Resumed => eprintln!("  done    {} (resumed)", r.label),
+                Outcome::Completed => eprintln!("  done    {}", r.label),
+            }
+        }
+        let mut s = statuses.lock().expect("statuses");
+        if let Some(k) = index_of(r) {
+            s[k] = o.status();
+        }
+        if let Err(e) = write_sweep_json(out, plan, &s) {
+            *write_error.lock().expect("error slot") = Some(e);
+        }
+    });
+    if let Some(e) = write_error.into_inner().expect("error slot") {
+        return Err(e);
+    }
+    let failed: Vec<String> = plan
+        .runs
+        .iter()
+        .zip(&outcomes)
+        .filter_map(|(r, o)| match o {
+            Outcome::Failed(e) => Some(format!("{}: {e}", r.label)),
+            _ => None,
+        })
+        .collect();
+    if !failed.is_empty() {
+        return Err(CliError::Other(anyhow::anyhow!(
+            "{} of {} runs failed:\n  {}",
+            failed.len(),
+            plan.runs.len(),
+            failed.join("\n  ")
+        )));
+    }
+    if !quiet {
+        eprintln!(
+            "ovi: sweep finished; summarise with `ovi aggregate {}`",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
+    ovi_nn::checkpoint::write_atomic(path, bytes).map_err(|e| CliError::Other(e.into()))
+}
