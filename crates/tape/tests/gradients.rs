@@ -507,7 +507,9 @@ mod fused_ops {
     use proptest::prelude::*;
 
     fn mat(r: usize, c: usize, vals: &[f64]) -> Mat {
-        Mat::from_shape_fn((r, c), |(i, j)| vals[(i * c + j) % vals.len()] as ovi_tape::Real)
+        Mat::from_shape_fn((r, c), |(i, j)| {
+            vals[(i * c + j) % vals.len()] as ovi_tape::Real
+        })
     }
 
     proptest! {
@@ -550,6 +552,24 @@ mod fused_ops {
             let unfused = t.add(left, right);
             let diff = t.value(fused) - t.value(unfused);
             prop_assert!(diff.iter().all(|d| d.abs() < 1e-5));
+        }
+
+        #[test]
+        fn slice_rows_gradients_match_finite_differences(
+            r in 2usize..6, c in 1usize..4, cut in 0usize..100,
+            vals in proptest::collection::vec(-2.0f64..2.0, 64),
+        ) {
+            let x = mat(r, c, &vals);
+            let start = cut % r;
+            let end = start + 1 + (cut / 7) % (r - start);
+            gradcheck(&[x], |t, v| {
+                let a = t.slice_rows(v[0], start, end);
+                let b = t.slice_rows(v[0], 0, end);
+                let a2 = t.square(a);
+                let (sa, sb) = (t.sum(a2), t.sum(b));
+                t.add(sa, sb)
+            })
+            .assert_passed();
         }
 
         #[test]
