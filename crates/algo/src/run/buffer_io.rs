@@ -212,3 +212,64 @@ pub fn decode(bytes: &[u8]) -> Result<(ReplayBuffer, usize), String> {
     }
     Ok((buf, capacity))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(noise: Option<Vec<f32>>) -> Episode {
+        Episode {
+            len: 2,
+            n_agents: 1,
+            obs: Packed::new(&[0.0, 1.0, 1.0]),
+            state: Packed::new(&[0.5, 0.25, 2.0]),
+            avail: Packed::new(&[1.0; 6]),
+            actions: vec![1, 0],
+            rewards: vec![1.5, -2.0],
+            terminated: true,
+            noise,
+        }
+    }
+
+    #[test]
+    fn episodes_round_trip_with_and_without_noise() {
+        let mut buf = ReplayBuffer::new(4);
+        buf.push(episode(Some(vec![0.0, 1.0, 0.0])));
+        buf.push(episode(None));
+        let (back, cap) = decode(&encode(&buf, 4)).unwrap();
+        assert_eq!(cap, 4);
+        assert_eq!(
+            back.iter().collect::<Vec<_>>(),
+            buf.iter().collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn first_version_files_are_still_read_without_noise() {
+        // Version 1 is version 2 without the noise field.
+        let mut buf = ReplayBuffer::new(2);
+        buf.push(episode(None));
+        let mut v1 = encode(&buf, 2);
+        v1[..8].copy_from_slice(MAGIC_V1);
+        assert_eq!(v1.pop(), Some(0), "the noise tag of the last episode");
+        let (back, _) = decode(&v1).unwrap();
+        assert_eq!(back.iter().next().unwrap(), &episode(None));
+    }
+
+    #[test]
+    fn damaged_noise_is_an_error_not_a_panic() {
+        let mut buf = ReplayBuffer::new(2);
+        buf.push(episode(Some(vec![1.0, 0.0])));
+        let good = encode(&buf, 2);
+        let tag = good.len() - 2 * 4 - 4 - 1;
+        let mut bad_tag = good.clone();
+        bad_tag[tag] = 9;
+        assert!(decode(&bad_tag)
+            .unwrap_err()
+            .contains("unknown noise tag 9"));
+        let mut huge = good.clone();
+        huge[tag + 1..tag + 5].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(decode(&huge).unwrap_err().contains("do not fit"));
+        assert!(decode(&good[..good.len() - 3]).is_err());
+    }
+}
