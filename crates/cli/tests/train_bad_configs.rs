@@ -221,7 +221,7 @@ fn cases() -> Vec<Case> {
         ),
         c(
             "unknown algorithm",
-            Preset(MATRIX, &["learner.algo=maven"]),
+            Preset(MATRIX, &["learner.algo=no-such-learner"]),
             "learner.algo",
         ),
         c(
@@ -280,8 +280,8 @@ fn cases() -> Vec<Case> {
         ),
         c(
             "unknown preset",
-            Args(&["--preset", "matrix-ovi/maven"]),
-            "matrix-ovi/maven",
+            Args(&["--preset", "matrix-ovi/no-such-learner"]),
+            "matrix-ovi/no-such-learner",
         ),
         c(
             "missing config file",
@@ -409,4 +409,25 @@ fn an_existing_run_directory_is_refused_without_force_and_replaced_with_it() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!out.join("notes.txt").exists());
     assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), first);
+}
+
+#[test]
+fn force_never_deletes_a_directory_that_is_not_a_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("precious");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("thesis.tex"), "years of work").unwrap();
+    let o = ovi()
+        .arg("train")
+        .args(SHORT)
+        .arg("--out")
+        .arg(&out)
+        .arg("--force")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("not a run directory"), "{stderr}");
+    assert!(out.join("thesis.tex").exists());
+    assert!(!out.join("config.toml").exists());
 }

@@ -122,6 +122,15 @@ pub fn create_run_dir(cfg: &Config, dir: &Path, force: bool) -> Result<(), RunEr
         if non_empty && !force {
             return Err(RunError::Exists(dir.to_path_buf()));
         }
+        if non_empty && !dir.join("config.toml").exists() {
+            // --force deletes the directory: only ever one that a run created.
+            return Err(RunError::Corrupt {
+                path: dir.to_path_buf(),
+                message: "not a run directory (no config.toml); --force only replaces run \
+                          directories"
+                    .into(),
+            });
+        }
         if non_empty {
             fs::remove_dir_all(dir).map_err(io_err(dir))?;
         }
