@@ -45,6 +45,19 @@ pub(crate) fn exp(x: Real) -> Real {
     }
 }
 
+/// `eˣ − 1` (f32: `exp(x) − 1`, absolute error ~1e-7; f64: the standard library's).
+#[inline(always)]
+pub(crate) fn exp_m1(x: Real) -> Real {
+    #[cfg(not(feature = "f64"))]
+    {
+        exp(x) - 1.0
+    }
+    #[cfg(feature = "f64")]
+    {
+        x.exp_m1()
+    }
+}
+
 /// `σ(x) = 1/(1 + e⁻ˣ)`.
 #[inline(always)]
 pub(crate) fn sigmoid(x: Real) -> Real {

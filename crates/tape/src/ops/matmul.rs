@@ -81,24 +81,33 @@ impl Tape {
     }
 }
 
+fn beta(fresh: bool) -> crate::Real {
+    if fresh {
+        0.0
+    } else {
+        1.0
+    }
+}
+
 /// The VJPs of `matmul`, `matmul_t` and `linear`.
 pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
     let val = |v: Var| &nodes[v.index()].value;
     match *op {
+        // A first contribution overwrites its (unzeroed) buffer with β = 0.
         Op::MatMul(a, b) => {
-            if let Some(d) = acc.slot(a) {
-                general_mat_mul(1.0, g, &val(b).t(), 1.0, d);
+            if let Some((d, fresh)) = acc.slot_fresh(a) {
+                general_mat_mul(1.0, g, &val(b).t(), beta(fresh), d);
             }
-            if let Some(d) = acc.slot(b) {
-                general_mat_mul(1.0, &val(a).t(), g, 1.0, d);
+            if let Some((d, fresh)) = acc.slot_fresh(b) {
+                general_mat_mul(1.0, &val(a).t(), g, beta(fresh), d);
             }
         }
         Op::MatMulT(x, w) | Op::Linear(x, w, _) => {
-            if let Some(d) = acc.slot(x) {
-                general_mat_mul(1.0, g, val(w), 1.0, d);
+            if let Some((d, fresh)) = acc.slot_fresh(x) {
+                general_mat_mul(1.0, g, val(w), beta(fresh), d);
             }
-            if let Some(d) = acc.slot(w) {
-                general_mat_mul(1.0, &g.t(), val(x), 1.0, d);
+            if let Some((d, fresh)) = acc.slot_fresh(w) {
+                general_mat_mul(1.0, &g.t(), val(x), beta(fresh), d);
             }
             if let Op::Linear(_, _, Some(b)) = *op {
                 if let Some(d) = acc.slot(b) {

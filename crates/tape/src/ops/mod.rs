@@ -158,6 +158,25 @@ impl Acc<'_> {
     }
 }
 
+impl Acc<'_> {
+    /// Like [`Acc::slot`], but a first contribution gets an *unzeroed* buffer and `true`:
+    /// the VJP must then overwrite every entry (`=` instead of `+=`, or `β = 0` in a matrix
+    /// product). This skips a memset of every large gradient that has a single consumer.
+    pub(crate) fn slot_fresh(&mut self, v: Var) -> Option<(&mut Mat, bool)> {
+        let n = &self.nodes[v.index()];
+        if !n.requires_grad {
+            return None;
+        }
+        let g = &mut self.grads[v.index()];
+        let fresh = g.is_none();
+        if fresh {
+            let (r, c) = n.value.dim();
+            *g = Some(self.pool.take(r, c));
+        }
+        g.as_mut().map(|m| (m, fresh))
+    }
+}
+
 /// The contiguous data of a tape matrix (always standard layout).
 #[inline]
 pub(crate) fn sl(m: &Mat) -> &[Real] {

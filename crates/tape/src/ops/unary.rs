@@ -53,11 +53,13 @@ impl Tape {
     /// `G ⊙ (Y + α)` (because `d/dx α(eˣ − 1) = αeˣ = y + α`).
     #[must_use = "ops return a new node"]
     pub fn elu(&mut self, x: Var, alpha: Real) -> Var {
+        // The vectorised exp of `fastmath` (f32: absolute error ~1e-7 near 0, where
+        // `exp(x) − 1` cancels; f64: the standard library's exp_m1).
         self.map(x, "elu", Op::Elu(x, alpha), |v| {
             if v > 0.0 {
                 v
             } else {
-                alpha * v.exp_m1()
+                alpha * super::fastmath::exp_m1(v)
             }
         })
     }
@@ -140,9 +142,12 @@ pub(crate) fn sigmoid(v: Real) -> Real {
 
 /// Adds `G ⊙ f'(x, y)` into `x`'s gradient.
 fn acc_map(acc: &mut Acc<'_>, x: Var, xv: &Mat, y: &Mat, g: &Mat, df: impl Fn(Real, Real) -> Real) {
-    if let Some(d) = acc.slot(x) {
-        for (((d, &g), &x), &y) in sl_mut(d).iter_mut().zip(sl(g)).zip(sl(xv)).zip(sl(y)) {
-            *d += g * df(x, y);
+    if let Some((d, fresh)) = acc.slot_fresh(x) {
+        let it = sl_mut(d).iter_mut().zip(sl(g)).zip(sl(xv)).zip(sl(y));
+        if fresh {
+            it.for_each(|(((d, &g), &x), &y)| *d = g * df(x, y));
+        } else {
+            it.for_each(|(((d, &g), &x), &y)| *d += g * df(x, y));
         }
     }
 }
