@@ -62,7 +62,11 @@ fn qplex(c: &mut Criterion) {
     for &(id, n, s, a, rows, kernels, layers) in &CASES {
         let mut rng = init::rng(0);
         let mut store = ParamStore::new();
-        let cfg = QplexConfig { num_kernel: kernels, adv_hypernet_layers: layers, ..QplexConfig::new(n, a, s) };
+        let cfg = QplexConfig {
+            num_kernel: kernels,
+            adv_hypernet_layers: layers,
+            ..QplexConfig::new(n, a, s)
+        };
         let mixer = QplexMixer::new(&mut store, "mixer", cfg, &mut rng);
         let qs = randn(&mut rng, rows, n);
         let st = randn(&mut rng, rows, s);

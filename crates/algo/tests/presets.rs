@@ -16,7 +16,13 @@ fn every_built_in_preset_is_a_valid_config_that_builds() {
 
 #[test]
 fn unknown_presets_are_refused_by_name() {
-    for bad in ["matrix-ovi/nope", "nope/qmix", "smaclite-9z/qmix", "smaclite-3m/nope", ""] {
+    for bad in [
+        "matrix-ovi/nope",
+        "nope/qmix",
+        "smaclite-9z/qmix",
+        "smaclite-3m/nope",
+        "",
+    ] {
         let e = presets::config(bad).unwrap_err().to_string();
         assert!(e.contains(&format!("`{bad}`")), "{e}");
     }

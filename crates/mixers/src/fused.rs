@@ -36,7 +36,10 @@ pub(crate) fn shared_input(t: &mut Tape, x: Var, maps: &[Affine]) -> Vec<Var> {
         let biases: Vec<Var> = maps.iter().map(|m| m.bias.expect("checked")).collect();
         Some(t.concat_cols(&biases))
     } else {
-        assert!(maps.iter().all(|m| m.bias.is_none()), "shared_input: mixed biases");
+        assert!(
+            maps.iter().all(|m| m.bias.is_none()),
+            "shared_input: mixed biases"
+        );
         None
     };
     let y = t.linear(x, w, b);

@@ -8,8 +8,8 @@
 //! Monotonicity: `∂Q_tot/∂qᵢ = Σₑ w₂ₑ · ELU'(·)ₑ · W₁ᵢₑ ≥ 0`, every factor being non-negative
 //! (`ELU' > 0`), which gives IGM (docs/03-value-decomposition.md).
 
-use crate::infer::{expect_in, expect_out, expect_shape, join, linear, mlp};
 use crate::fused::{mlp_rest, shared_input, Affine};
+use crate::infer::{expect_in, expect_out, expect_shape, join, linear, mlp};
 use crate::ShapeError;
 use ovi_nn::{init::NnRng, Bound, Linear, Mlp, ParamStore};
 use ovi_tape::{Tape, Var};

@@ -11,8 +11,8 @@
 //! makes the agents and the transformation learn as if λ = 1; only λ's networks learn
 //! through the advantage term.
 
-use crate::infer::{expect_in, expect_out, join, mlp};
 use crate::fused::{mlp_rest, shared_input, Affine};
+use crate::infer::{expect_in, expect_out, join, mlp};
 use crate::ShapeError;
 use ovi_nn::{init::NnRng, Bound, Mlp, ParamStore};
 use ovi_tape::{Tape, Var};
@@ -205,12 +205,21 @@ impl QplexMixer {
     /// `wᵢ(s) = |hyper_w_final(s)|ᵢ + 1e-10` and `vᵢ(s)`, each `B × n`.
     #[must_use = "returns (w, v)"]
     pub fn transformation(&self, t: &mut Tape, p: &Bound, states: Var) -> (Var, Var) {
-        let firsts = [Affine::of(&self.hyper_w_final.layers[0], p), Affine::of(&self.v.layers[0], p)];
+        let firsts = [
+            Affine::of(&self.hyper_w_final.layers[0], p),
+            Affine::of(&self.v.layers[0], p),
+        ];
         let outs = shared_input(t, states, &firsts);
         self.transformation_from(t, p, outs[0], outs[1])
     }
 
-    fn transformation_from(&self, t: &mut Tape, p: &Bound, w_first: Var, v_first: Var) -> (Var, Var) {
+    fn transformation_from(
+        &self,
+        t: &mut Tape,
+        p: &Bound,
+        w_first: Var,
+        v_first: Var,
+    ) -> (Var, Var) {
         let w_raw = mlp_rest(t, p, &self.hyper_w_final, w_first);
         let w_abs = t.abs(w_raw);
         let w = t.add_scalar(w_abs, 1e-10);
@@ -238,7 +247,10 @@ impl QplexMixer {
             maps.push(Affine::of(&g.layers[0], p));
             let h0 = Affine::of(&h.layers[0], p);
             let w_s = t.slice_cols(h0.weight, 0, s);
-            maps.push(Affine { weight: w_s, bias: h0.bias });
+            maps.push(Affine {
+                weight: w_s,
+                bias: h0.bias,
+            });
         }
         maps
     }
@@ -256,10 +268,22 @@ impl QplexMixer {
                 t.slice_cols(w, s, s + na_total)
             })
             .collect();
-        let action_maps: Vec<Affine> = w_a.iter().map(|&w| Affine { weight: w, bias: None }).collect();
+        let action_maps: Vec<Affine> = w_a
+            .iter()
+            .map(|&w| Affine {
+                weight: w,
+                bias: None,
+            })
+            .collect();
         let action_outs = shared_input(t, actions, &action_maps);
         let mut lam: Option<Var> = None;
-        for (k, ((f, g), h)) in self.keys.iter().zip(&self.agents).zip(&self.actions).enumerate() {
+        for (k, ((f, g), h)) in self
+            .keys
+            .iter()
+            .zip(&self.agents)
+            .zip(&self.actions)
+            .enumerate()
+        {
             let fk = mlp_rest(t, p, f, outs[3 * k]);
             let fk = t.abs(fk);
             let fk = t.add_scalar(fk, 1e-10);
@@ -282,9 +306,20 @@ impl QplexMixer {
     /// actions `actions: B × n|A|` and `max_q: B × n`, the (detached) maxima of each agent's
     /// utilities over its available actions. Returns `B × 1`.
     #[must_use = "forward returns Q_tot"]
-    pub fn forward(&self, t: &mut Tape, p: &Bound, qs: Var, states: Var, actions: Var, max_q: Var) -> Var {
+    pub fn forward(
+        &self,
+        t: &mut Tape,
+        p: &Bound,
+        qs: Var,
+        states: Var,
+        actions: Var,
+        max_q: Var,
+    ) -> Var {
         // Every first layer that reads the state, in one product.
-        let mut maps = vec![Affine::of(&self.hyper_w_final.layers[0], p), Affine::of(&self.v.layers[0], p)];
+        let mut maps = vec![
+            Affine::of(&self.hyper_w_final.layers[0], p),
+            Affine::of(&self.v.layers[0], p),
+        ];
         maps.extend(self.attention_state_maps(t, p));
         let outs = shared_input(t, states, &maps);
         let (w, v) = self.transformation_from(t, p, outs[0], outs[1]);
