@@ -443,6 +443,14 @@ pub fn solve(scratch: &mut OrcaScratch, n_obstacle: usize, speed: f64, pref: Vec
             &mut scratch.projected,
         );
     }
+    // The linear programs keep x in the speed disc; near-degenerate constraint lines
+    // (nearly parallel, or a direction normalised from a tiny vector) can leave it a
+    // little outside through rounding. Project it back: the result must be a velocity
+    // the unit can have (found by `random_available_actions_never_panic_…`).
+    let norm = x.norm();
+    if norm > speed {
+        x = x * (speed / norm);
+    }
     x
 }
 
