@@ -126,10 +126,7 @@ pub(crate) fn vjp(op: &Op, g: &Mat, nodes: &[Node], acc: &mut Acc<'_>) {
                     }
                 }
             }
-            if let Some((d, fresh)) = acc.slot_fresh(w) {
-                if fresh {
-                    sl_mut(d).fill(0.0);
-                }
+            if let Some(d) = acc.slot(w) {
                 for (((drow, qrow), grow), wrow) in sl_mut(d)
                     .chunks_exact_mut(ne)
                     .zip(sl(qv).chunks_exact(n))
