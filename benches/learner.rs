@@ -5,8 +5,11 @@
 //!   agents), input 102, hidden 64, |A| 14; forward + backward of a Q-learning-style loss.
 //! - `learner/qmix_step/smac8m`: one full QMIX update on a synthetic batch of 32 episodes ×
 //!   120 steps (agent and target unrolls, mixers, loss, backward, clipping, RMSprop).
-//! - `learner/qmix_ovi_step/predprey`: one QMIX-OVI update on 32 episodes × 200 steps of
-//!   predator–prey shape (no PyTorch counterpart in the baseline script).
+//! - `learner/qmix_ovi_step/predprey`: one QMIX-OVI update (the `pred-prey/qmix-ovi`
+//!   preset) on a real batch: 32 episodes × 200 steps collected from the environment with
+//!   uniform exploration (ε = 1, as in the first updates of a run), so the 0/1 observations
+//!   and states have their real sparsity. `learner/qmix_ovi_step/predprey_dense` is the
+//!   same update on dense random inputs of the same shape.
 //! - `machine/peak`: the machine's f32 peak (an AVX-512 FMA loop) and matrixmultiply on a
 //!   1024² square, for the fraction-of-peak figures of docs/07-performance.md.
 //!
@@ -17,7 +20,9 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ndarray::Array2;
 use ovi_algo::batch::Batch;
 use ovi_algo::buffer::{Episode, Packed};
-use ovi_algo::config::{Algo, LearnerConfig};
+use ovi_algo::config::{Algo, Config, LearnerConfig};
+use ovi_algo::presets;
+use ovi_algo::runner::{run_episode, Actor};
 use ovi_algo::learner::{factored::Factored, ovi::Ovi, Driver, Learner};
 use ovi_envs::EnvSpec;
 use ovi_mixers::RnnAgent;
@@ -120,25 +125,46 @@ fn agent_bptt(c: &mut Criterion) {
     g.finish();
 }
 
+/// `episodes` episodes of the preset's environment, collected with ε = 1 by an untrained
+/// learner's actor (the actions do not depend on it at ε = 1).
+fn collected_batch(preset: &str, episodes: usize, seed: u64) -> (Config, Batch) {
+    let cfg = presets::config(preset).expect("a built-in preset");
+    let mut env = cfg.env.build().expect("a valid preset env");
+    let spec = env.spec();
+    let mut rng = init::rng(seed);
+    let mut actor = Uniform(spec.n_actions);
+    let eps: Vec<Episode> = (0..episodes as u64)
+        .map(|k| run_episode(env.as_mut(), &mut actor, seed + k, 1.0, &mut rng).expect("env").0)
+        .collect();
+    let refs: Vec<&Episode> = eps.iter().collect();
+    (cfg, Batch::from_episodes(&refs, spec))
+}
+
+/// An actor whose utilities are all zero (at ε = 1 they are never read).
+struct Uniform(usize);
+
+impl Actor for Uniform {
+    fn reset(&mut self, _n_agents: usize) {}
+    fn utilities(&mut self, inputs: &Mat) -> Mat {
+        Mat::zeros((inputs.nrows(), self.0))
+    }
+}
+
 fn learner_steps(c: &mut Criterion) {
     let mut g = c.benchmark_group("learner");
     g.sample_size(10).measurement_time(Duration::from_secs(10));
     g.throughput(Throughput::Elements(1));
-    for (id, algo, spec, binary) in [
-        ("qmix_step/smac8m", Algo::Qmix, SMAC8M, false),
-        ("qmix_ovi_step/predprey", Algo::QmixOvi, PREDPREY, true),
-    ] {
-        let batch = synthetic_batch(spec, 32, binary, 1);
-        let cfg = LearnerConfig {
-            algo,
-            ..LearnerConfig::default()
-        };
-        if algo == Algo::Qmix {
-            bench_step::<Factored>(&mut g, id, &cfg, spec, &batch);
-        } else {
-            bench_step::<Ovi>(&mut g, id, &cfg, spec, &batch);
-        }
-    }
+    let cfg = LearnerConfig {
+        algo: Algo::Qmix,
+        ..LearnerConfig::default()
+    };
+    let batch = synthetic_batch(SMAC8M, 32, false, 1);
+    bench_step::<Factored>(&mut g, "qmix_step/smac8m", &cfg, SMAC8M, &batch);
+    let (preset, real) = collected_batch("pred-prey/qmix-ovi", 32, 1);
+    assert_eq!(real.spec, PREDPREY, "the preset's predator-prey shape");
+    bench_step::<Ovi>(&mut g, "qmix_ovi_step/predprey", &preset.learner, PREDPREY, &real);
+    let dense = synthetic_batch(PREDPREY, 32, false, 1);
+    bench_step::<Ovi>(&mut g, "qmix_ovi_step/predprey_dense", &preset.learner, PREDPREY, &dense);
     g.finish();
 }
 
