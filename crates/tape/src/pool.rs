@@ -69,3 +69,11 @@ impl Pool {
         self.generation += 1;
     }
 }
+
+#[cfg(test)]
+impl Pool {
+    /// Free buffers of length `len` (for tests).
+    pub(crate) fn free_count(&self, len: usize) -> usize {
+        self.free.get(&len).map_or(0, Vec::len)
+    }
+}

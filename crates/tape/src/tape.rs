@@ -83,7 +83,13 @@ impl Tape {
     /// Forgets every node and gradient, keeping their storage for the next step.
     ///
     /// All [`Var`] handles become invalid. The settings (grad mode, anomaly mode) stay.
+    /// Clearing an empty tape does nothing: in particular it does not age the pool, whose
+    /// buffers would otherwise be dropped by a second `clear` in a row (one step's worth of
+    /// storage freed and faulted in again at the next step).
     pub fn clear(&mut self) {
+        if self.nodes.is_empty() && self.grads.is_empty() {
+            return;
+        }
         for node in self.nodes.drain(..) {
             self.pool.give(node.value);
             node.op.recycle_saved(&mut self.pool);
@@ -335,5 +341,28 @@ pub(crate) fn standard(m: Mat) -> Mat {
         m
     } else {
         m.as_standard_layout().into_owned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step's storage survives the `clear` that ends it and a second `clear` before the
+    /// next step (the training driver clears at both ends), and is dropped only after a
+    /// whole step that did not use it.
+    #[test]
+    fn a_second_clear_keeps_the_pool() {
+        let mut t = Tape::new();
+        let len = 300 * 200;
+        let x = t.constant(Mat::zeros((300, 200)));
+        let _ = t.scale(x, 2.0);
+        t.clear();
+        assert_eq!(t.pool.free_count(len), 2, "both buffers returned");
+        t.clear();
+        assert_eq!(t.pool.free_count(len), 2, "an empty clear must not age the pool");
+        let _ = t.constant(Mat::zeros((1, 1)));
+        t.clear();
+        assert_eq!(t.pool.free_count(len), 0, "unused through a whole step: dropped");
     }
 }

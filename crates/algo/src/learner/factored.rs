@@ -56,7 +56,7 @@ impl Learner for Factored {
     }
 
     fn loss(&self, tape: &mut Tape, p: &Bound, target: &ParamStore, batch: &Batch) -> Loss {
-        let u = Unrolled::new(tape, p, target, &self.agent, None, batch);
+        let u = Unrolled::new(tape, p, target, &self.agent, None, true, batch);
         let td = FactoredTd::new(tape, p, target, &self.head, None, batch, &u, self.gamma);
         let mut report = TrainReport::default();
         let l_td = masked_mean(tape, td.td2, u.mask, u.mask_sum);

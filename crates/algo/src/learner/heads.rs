@@ -219,6 +219,10 @@ impl FactoredTd {
             let v = match joint {
                 Some(j) => j.forward(tape, tp, batch, u.tqc_next(), &u.greedy_next, u.s_next),
                 None => {
+                    assert!(
+                        !u.tq.is_empty(),
+                        "the factored TD target reads the target agents: unroll them"
+                    );
                     let tqs = chosen(tape, &u.tq[1..], &u.greedy_next, b, n);
                     let qplex_target = head.is_qplex().then(|| {
                         let acts = tape.constant(one_hot_stacked(batch, &u.greedy_next));

@@ -114,7 +114,7 @@ impl Learner for Ovi {
 
     fn loss(&self, tape: &mut Tape, p: &Bound, target: &ParamStore, batch: &Batch) -> Loss {
         let central_agent = self.joint.central_agent();
-        let u = Unrolled::new(tape, p, target, &self.agent, central_agent, batch);
+        let u = Unrolled::new(tape, p, target, &self.agent, central_agent, false, batch);
         // y of Eq. 5 from the target Q^jt at the agents' greedy next actions.
         let j = Some(&self.joint);
         let td = FactoredTd::new(tape, p, target, &self.head, j, batch, &u, self.gamma);

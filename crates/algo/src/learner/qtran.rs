@@ -62,7 +62,7 @@ impl Learner for Qtran {
     }
 
     fn loss(&self, tape: &mut Tape, p: &Bound, target: &ParamStore, batch: &Batch) -> Loss {
-        let u = Unrolled::new(tape, p, target, &self.agent, None, batch);
+        let u = Unrolled::new(tape, p, target, &self.agent, None, true, batch);
         let (b, n, t) = (u.b, u.n, u.t);
         let na = batch.spec.n_actions;
         let net = &self.joint;

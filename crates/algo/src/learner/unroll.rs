@@ -23,9 +23,10 @@ pub struct Unrolled {
     pub qv: Vec<Mat>,
     /// Online agent hidden states after each step (QTRAN's encoder input).
     pub h: Vec<Var>,
-    /// Target utilities per step, values only.
+    /// Target utilities per step, values only (empty when the learner's target does not
+    /// read them: see [`Unrolled::new`]).
     pub tq: Vec<Var>,
-    /// Target hidden states (QTRAN's target).
+    /// Target hidden states (QTRAN's target; empty like `tq`).
     pub th: Vec<Var>,
     /// Online central utilities per step (empty without central agents).
     pub qc: Vec<Var>,
@@ -48,12 +49,17 @@ pub struct Unrolled {
 impl Unrolled {
     /// Unrolls `agent` (and `central`, WQMIX's and OVI's central agents, when given) over
     /// `batch`: online on the tape with `p`, target with `target` in the no-grad scope.
+    ///
+    /// The target agents are unrolled only when `target_agent` is set: learners whose TD
+    /// target comes from a joint value (CW/OW-QMIX's `Q*`, OVI's `Q_jt`) never read the
+    /// target agents' utilities, and their unroll was a quarter of such an update.
     pub fn new(
         tape: &mut Tape,
         p: &Bound,
         target: &ParamStore,
         agent: &RnnAgent,
         central: Option<&RnnAgent>,
+        target_agent: bool,
         batch: &Batch,
     ) -> Unrolled {
         let (b, t, n) = (batch.b, batch.t, batch.spec.n_agents);
@@ -65,7 +71,11 @@ impl Unrolled {
         let qv: Vec<Mat> = q.iter().map(|&v| tape.value(v).clone()).collect();
         let qc = central.map_or_else(Vec::new, |a| unroll_agent(tape, p, a, inputs, b * n).0);
         let (tq, th, tqc) = with_target(tape, target, |tape, tp| {
-            let (tq, th) = unroll_agent(tape, tp, agent, inputs, b * n);
+            let (tq, th) = if target_agent {
+                unroll_agent(tape, tp, agent, inputs, b * n)
+            } else {
+                (Vec::new(), Vec::new())
+            };
             let tqc = central.map_or_else(Vec::new, |a| unroll_agent(tape, tp, a, inputs, b * n).0);
             (tq, th, tqc)
         });

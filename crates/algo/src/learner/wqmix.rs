@@ -87,7 +87,7 @@ impl Learner for Wqmix {
 
     fn loss(&self, tape: &mut Tape, p: &Bound, target: &ParamStore, batch: &Batch) -> Loss {
         let central_agent = self.central.central_agent();
-        let u = Unrolled::new(tape, p, target, &self.agent, central_agent, batch);
+        let u = Unrolled::new(tape, p, target, &self.agent, central_agent, false, batch);
         let j = Some(&self.central);
         let td = FactoredTd::new(tape, p, target, &self.head, j, batch, &u, self.gamma);
         let mut report = TrainReport::default();
