@@ -137,7 +137,19 @@ fn collected_batch(preset: &str, episodes: usize, seed: u64) -> (Config, Batch) 
         .map(|k| run_episode(env.as_mut(), &mut actor, seed + k, 1.0, &mut rng).expect("env").0)
         .collect();
     let refs: Vec<&Episode> = eps.iter().collect();
-    (cfg, Batch::from_episodes(&refs, spec))
+    let batch = Batch::from_episodes(&refs, spec);
+    let density = |ms: &[Mat]| {
+        let nz: usize = ms.iter().map(|m| m.iter().filter(|&&x| x != 0.0).count()).sum();
+        nz as f64 / ms.iter().map(Mat::len).sum::<usize>() as f64
+    };
+    let inputs: Vec<Mat> = (0..=batch.t).map(|k| batch.agent_inputs(k)).collect();
+    eprintln!(
+        "{preset}: nonzero fraction of observations {:.3}, states {:.3}, agent inputs {:.3}",
+        density(&batch.obs),
+        density(&batch.states),
+        density(&inputs)
+    );
+    (cfg, batch)
 }
 
 /// An actor whose utilities are all zero (at ε = 1 they are never read).

@@ -75,6 +75,7 @@ fn dispatch(op: &Op, y: &Mat, g: &Mat, acc: &mut GradAcc<'_>) {
         Op::Concat(k, xs) => ops::index::vjp_concat(*k, xs, g, acc),
         Op::MatMul(k, a, b) => ops::matmul::vjp(*k, *a, *b, g, acc),
         Op::Linear(x, w, b) => ops::matmul::vjp_linear(*x, *w, *b, g, acc),
+        Op::SparseLinear(s) => ops::matmul::vjp_sparse(s, g, acc),
         Op::BatchedVecMat(q, w) => ops::batched::vjp(*q, *w, g, acc),
         Op::Custom(c) => c.backward(y, g, acc),
     }

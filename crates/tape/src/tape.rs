@@ -49,6 +49,10 @@ pub struct Tape {
     pub(crate) grads: Vec<Option<Mat>>,
     pub(crate) pool: Pool,
     pub(crate) grad_enabled: bool,
+    /// Whether products with a sparse constant input run on its nonzeros (`ops/sparse.rs`).
+    pub(crate) sparse_inputs: bool,
+    /// The nonzeros of constant inputs already scanned this step (`None`: too dense).
+    pub(crate) sparse_cache: Vec<(Var, Option<std::sync::Arc<crate::ops::sparse::SparseRows>>)>,
     pub(crate) anomaly: bool,
 }
 
@@ -66,6 +70,8 @@ impl Tape {
             grads: Vec::new(),
             pool: Pool::default(),
             grad_enabled: true,
+            sparse_inputs: true,
+            sparse_cache: Vec::new(),
             anomaly: false,
         }
     }
@@ -97,6 +103,7 @@ impl Tape {
         for g in self.grads.drain(..).flatten() {
             self.pool.give(g);
         }
+        self.sparse_cache.clear();
         self.pool.next_generation();
     }
 

@@ -2,9 +2,12 @@
 //! `matrixmultiply`'s kernels through `ndarray::linalg::general_mat_mul`, and every VJP
 //! accumulates straight into the gradient buffer (`β = 1`), with no temporary.
 
+use super::sparse::{self, SparseLinear, SparseRows};
+use super::ConcatOp;
 use super::{sl, sl_mut, Op};
 use crate::custom::GradAcc;
 use crate::{Mat, Tape, Var};
+use std::sync::Arc;
 use ndarray::linalg::general_mat_mul;
 
 /// Which of the two plain products made a node (`Linear`, with its bias, is its own group).
@@ -47,6 +50,17 @@ impl Tape {
             );
         }
         let mut out = self.pool.take(m, n);
+        if let Some((rows, tail)) = self.sparse_input(x, w) {
+            self.sparse_product(&rows, tail, w, &mut out, false);
+            let op = SparseLinear {
+                rows,
+                x,
+                tail,
+                w,
+                b: None,
+            };
+            return self.push(out, Op::SparseLinear(Box::new(op)), "matmul_t_sparse");
+        }
         let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
         general_mat_mul(1.0, vx, &vw.t(), 0.0, &mut out);
         self.push(out, Op::MatMul(MatMulOp::RhsTransposed, x, w), "matmul_t")
@@ -83,10 +97,76 @@ impl Tape {
                 row.copy_from_slice(bias);
             }
         }
+        if let Some((rows, tail)) = self.sparse_input(x, w) {
+            self.sparse_product(&rows, tail, w, &mut out, b.is_some());
+            let op = SparseLinear {
+                rows,
+                x,
+                tail,
+                w,
+                b,
+            };
+            return self.push(out, Op::SparseLinear(Box::new(op)), "linear_sparse");
+        }
         let beta = if b.is_some() { 1.0 } else { 0.0 };
         let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
         general_mat_mul(1.0, vx, &vw.t(), beta, &mut out);
         self.push(out, Op::Linear(x, w, b), "linear")
+    }
+
+    /// Whether `X·Wᵀ` may run on `x`'s nonzeros (`ops/sparse.rs`): sparse inputs are on,
+    /// the weight is finite, and `x` is data (no gradient of it can be asked for) sparse
+    /// enough — or `x = [X T]` was concatenated from such data `X` and any `T`, which then
+    /// runs as a dense tail (`[s, q]` of WQMIX's central mixer). The nonzeros are found once
+    /// per input and step: a constant read by several networks (the agents' inputs by the
+    /// online, target and central agents; the states by every hypernetwork) is scanned once.
+    fn sparse_input(&mut self, x: Var, w: Var) -> Option<(Arc<SparseRows>, Option<Var>)> {
+        if !self.sparse_inputs || !sparse::all_finite(&self.nodes[w.index()].value) {
+            return None;
+        }
+        if !(self.grad_enabled && self.nodes[x.index()].requires_grad) {
+            return self.nonzeros(x).map(|rows| (rows, None));
+        }
+        let (data, tail) = match &self.nodes[x.index()].op {
+            Op::Concat(ConcatOp::Cols, parts) if parts.len() == 2 => (parts[0], parts[1]),
+            _ => return None,
+        };
+        if self.nodes[data.index()].requires_grad {
+            return None;
+        }
+        self.nonzeros(data).map(|rows| (rows, Some(tail)))
+    }
+
+    /// The nonzeros of `x` if it is sparse enough, from this step's cache.
+    fn nonzeros(&mut self, x: Var) -> Option<Arc<SparseRows>> {
+        if let Some((_, rows)) = self.sparse_cache.iter().find(|(v, _)| *v == x) {
+            return rows.clone();
+        }
+        let rows = SparseRows::of(&self.nodes[x.index()].value).map(Arc::new);
+        self.sparse_cache.push((x, rows.clone()));
+        rows
+    }
+
+    /// `out (+)= [X T]·Wᵀ` on the nonzeros of `X` (and every entry of the tail `T`).
+    fn sparse_product(
+        &mut self,
+        rows: &SparseRows,
+        tail: Option<Var>,
+        w: Var,
+        out: &mut Mat,
+        accumulate: bool,
+    ) {
+        let (mut wt, mut acc) = (Vec::new(), Vec::new());
+        let vw = &self.nodes[w.index()].value;
+        let tail = tail.map(|t| &self.nodes[t.index()].value);
+        sparse::forward(rows, tail, vw, out, accumulate, &mut wt, &mut acc);
+    }
+
+    /// Turns the sparse-input path of [`Tape::linear`] and [`Tape::matmul_t`] on (the
+    /// default) or off; returns the previous setting. Off, every product is dense: the
+    /// plain formulation, with the same numbers (`ops/sparse.rs`).
+    pub fn set_sparse_inputs(&mut self, on: bool) -> bool {
+        std::mem::replace(&mut self.sparse_inputs, on)
     }
 }
 
@@ -119,6 +199,35 @@ pub(crate) fn vjp(op: MatMulOp, a: Var, b: Var, g: &Mat, acc: &mut GradAcc<'_>) 
 pub(crate) fn vjp_linear(x: Var, w: Var, b: Option<Var>, g: &Mat, acc: &mut GradAcc<'_>) {
     vjp_xwt(x, w, g, acc);
     if let Some(d) = b.and_then(|b| acc.grad(b)) {
+        let d = sl_mut(d);
+        for row in sl(g).chunks_exact(d.len()) {
+            for (d, &g) in d.iter_mut().zip(row) {
+                *d += g;
+            }
+        }
+    }
+}
+
+/// The VJP of the sparse-input product `Y = [X T]·Wᵀ + b`: `∂L/∂W = Gᵀ·[X T]` (on `X`'s
+/// nonzeros, and densely for the tail's columns), `∂L/∂T = G·W_T` (the tail's columns of
+/// `W`) and the column sums of `G` into the bias. `X` is data: no gradient of it.
+pub(crate) fn vjp_sparse(s: &SparseLinear, g: &Mat, acc: &mut GradAcc<'_>) {
+    let vw = acc.value(s.w);
+    let vt = s.tail.map(|t| acc.value(t));
+    let ka = vw.ncols() - vt.map_or(0, |t| t.ncols());
+    if let Some((d, fresh)) = acc.grad_fresh(s.w) {
+        sparse::weight_grad(&s.rows, g, d, fresh, &mut Vec::new());
+        if let Some(vt) = vt {
+            let mut dt = d.slice_mut(ndarray::s![.., ka..]);
+            general_mat_mul(1.0, &g.t(), vt, beta(fresh), &mut dt);
+        }
+    }
+    if let Some(t) = s.tail {
+        if let Some((d, fresh)) = acc.grad_fresh(t) {
+            general_mat_mul(1.0, g, &vw.slice(ndarray::s![.., ka..]), beta(fresh), d);
+        }
+    }
+    if let Some(d) = s.b.and_then(|b| acc.grad(b)) {
         let d = sl_mut(d);
         for row in sl(g).chunks_exact(d.len()) {
             for (d, &g) in d.iter_mut().zip(row) {

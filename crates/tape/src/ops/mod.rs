@@ -17,6 +17,7 @@ pub(crate) mod index;
 pub(crate) mod matmul;
 pub(crate) mod reduce;
 pub(crate) mod softmax;
+pub(crate) mod sparse;
 pub(crate) mod unary;
 
 use crate::custom::{CustomOp, Recycler};
@@ -52,6 +53,8 @@ pub(crate) enum Op {
     MatMul(MatMulOp, Var, Var),
     /// `X·Wᵀ + b` (`ops/matmul.rs`).
     Linear(Var, Var, Option<Var>),
+    /// `X·Wᵀ (+ b)` with a sparse constant part of `X` kept as its nonzeros (`ops/sparse.rs`).
+    SparseLinear(Box<sparse::SparseLinear>),
     /// The per-sample vector × matrix product (`ops/batched.rs`).
     BatchedVecMat(Var, Var),
     /// An op defined outside this crate, with its own backward rule (`custom.rs`).
@@ -66,6 +69,9 @@ impl Op {
             Op::Unary(_, x) | Op::Reduce(_, x) | Op::Softmax(_, x) | Op::Index(_, x) => f(*x),
             Op::Binary(_, a, b) | Op::MatMul(_, a, b) | Op::BatchedVecMat(a, b) => f(*a) || f(*b),
             Op::Linear(x, w, b) => f(*x) || f(*w) || b.is_some_and(&mut f),
+            Op::SparseLinear(s) => {
+                f(s.x) || s.tail.is_some_and(&mut f) || f(s.w) || s.b.is_some_and(&mut f)
+            }
             Op::Concat(_, xs) => xs.iter().any(|x| f(*x)),
             Op::Custom(c) => c.parents().iter().any(|x| f(*x)),
         }
@@ -96,6 +102,7 @@ impl Op {
             | Op::Concat(..)
             | Op::MatMul(..)
             | Op::Linear(..)
+            | Op::SparseLinear(..)
             | Op::BatchedVecMat(..) => {}
             Op::Custom(mut c) => c.release(&mut Recycler { pool }),
         }

@@ -1,0 +1,192 @@
+//! The sparse-input path of `linear` and `matmul_t` (`src/ops/sparse.rs`) against the plain
+//! dense product: the same values and the same weight and bias gradients, bit for bit,
+//! including the blocked sums (more than 256 columns, more than 256 rows), a weight used
+//! twice (gradients accumulated) and the fallbacks that must stay dense.
+
+use ndarray::Array2;
+use ovi_tape::{Mat, Real, Tape, Var};
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// `rows × cols` with about `density` of the entries nonzero: 1.0 (like 0/1 observations)
+/// or a random value, and a few rows all zero.
+fn sparse(rng: &mut Xoshiro256PlusPlus, rows: usize, cols: usize, density: f64) -> Mat {
+    Array2::from_shape_fn((rows, cols), |(r, _)| {
+        if r % 17 == 3 || rng.random::<f64>() >= density {
+            0.0
+        } else if rng.random::<bool>() {
+            1.0
+        } else {
+            rng.random_range(-2.0..2.0)
+        }
+    })
+}
+
+fn dense(rng: &mut Xoshiro256PlusPlus, rows: usize, cols: usize) -> Mat {
+    Array2::from_shape_fn((rows, cols), |_| rng.random_range(-1.0..1.0 as Real))
+}
+
+/// Builds `loss = Σ c ⊙ (X·W₁ᵀ + b)` (`linear`) `+ Σ c₂ ⊙ (X·W₁ᵀ)` (`matmul_t`, the same
+/// weight again) with the sparse path on or off; returns the two outputs, the gradients of
+/// `W₁` and `b`, and the op kinds that ran.
+fn run(x: &Mat, w: &Mat, b: &Mat, c: &Mat, sparse_on: bool) -> (Mat, Mat, Mat, Mat, String) {
+    let mut t = Tape::new();
+    t.set_sparse_inputs(sparse_on);
+    let xv = t.constant(x.clone());
+    let wv = t.param("w", w.view());
+    let bv = t.param("b", b.view());
+    let cv = t.constant(c.clone());
+    let y1 = t.linear(xv, wv, Some(bv));
+    let y2 = t.matmul_t(xv, wv);
+    let kinds = format!("{} {}", t.describe(y1), t.describe(y2));
+    let l1 = weighted_sum(&mut t, y1, cv);
+    let l2 = weighted_sum(&mut t, y2, cv);
+    let loss = t.add(l1, l2);
+    t.backward(loss);
+    (
+        t.value(y1).clone(),
+        t.value(y2).clone(),
+        t.grad(wv).expect("w has a gradient").clone(),
+        t.grad(bv).expect("b has a gradient").clone(),
+        kinds,
+    )
+}
+
+fn weighted_sum(t: &mut Tape, y: Var, c: Var) -> Var {
+    let p = t.mul(y, c);
+    t.sum(p)
+}
+
+fn bits(m: &Mat) -> Vec<u64> {
+    m.iter().map(|&v| (v as f64).to_bits()).collect()
+}
+
+fn check(rows: usize, cols: usize, out: usize, density: f64, seed: u64) {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let x = sparse(&mut rng, rows, cols, density);
+    let w = dense(&mut rng, out, cols);
+    let b = dense(&mut rng, 1, out);
+    let c = dense(&mut rng, rows, out);
+    let (y1s, y2s, gws, gbs, kinds) = run(&x, &w, &b, &c, true);
+    assert!(
+        kinds.matches("_sparse").count() == 2,
+        "{rows}×{cols} at density {density} should take the sparse path: {kinds}"
+    );
+    let (y1d, y2d, gwd, gbd, kinds_d) = run(&x, &w, &b, &c, false);
+    assert!(!kinds_d.contains("_sparse"), "sparse inputs off: {kinds_d}");
+    assert_eq!(bits(&y1s), bits(&y1d), "linear values");
+    assert_eq!(bits(&y2s), bits(&y2d), "matmul_t values");
+    assert_eq!(bits(&gws), bits(&gwd), "weight gradient (two accumulated products)");
+    assert_eq!(bits(&gbs), bits(&gbd), "bias gradient");
+}
+
+#[test]
+fn agent_input_shape() {
+    // predator–prey's agent input: 89 columns, about 6 % nonzero
+    check(2048, 89, 64, 0.06, 1);
+}
+
+#[test]
+fn more_than_one_block_of_columns_and_rows() {
+    // the state (300 columns) and several 256-row blocks of the weight gradient
+    check(700, 300, 48, 0.05, 2);
+}
+
+#[test]
+fn near_the_density_limit() {
+    check(512, 64, 32, 0.13, 3);
+}
+
+#[test]
+fn dense_inputs_stay_dense() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
+    let x = sparse(&mut rng, 512, 64, 0.5);
+    let (w, b, c) = (
+        dense(&mut rng, 32, 64),
+        dense(&mut rng, 1, 32),
+        dense(&mut rng, 512, 32),
+    );
+    let (_, _, _, _, kinds) = run(&x, &w, &b, &c, true);
+    assert!(!kinds.contains("_sparse"), "half the entries nonzero: {kinds}");
+}
+
+#[test]
+fn a_non_finite_weight_takes_the_dense_product() {
+    // 0·∞ is NaN in the dense product; skipping the zero would hide it.
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    let x = sparse(&mut rng, 512, 64, 0.05);
+    let mut w = dense(&mut rng, 32, 64);
+    w[[0, 7]] = Real::INFINITY;
+    let mut t = Tape::new();
+    let xv = t.constant(x);
+    let wv = t.param("w", w.view());
+    let y = t.matmul_t(xv, wv);
+    assert!(!t.describe(y).contains("_sparse"), "{}", t.describe(y));
+    assert!(t.value(y).iter().any(|v| v.is_nan()), "0·∞ reached the output");
+}
+
+#[test]
+fn an_input_with_a_gradient_takes_the_dense_product() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(6);
+    let x = sparse(&mut rng, 512, 64, 0.05);
+    let w = dense(&mut rng, 32, 64);
+    let mut t = Tape::new();
+    let xv = t.variable(x);
+    let wv = t.param("w", w.view());
+    let y = t.matmul_t(xv, wv);
+    assert!(!t.describe(y).contains("_sparse"), "{}", t.describe(y));
+    let loss = t.sum(y);
+    t.backward(loss);
+    assert!(t.grad(xv).is_some(), "the input's gradient is computed");
+}
+
+#[test]
+fn in_no_grad_mode_a_variable_input_may_be_sparse() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+    let x = sparse(&mut rng, 512, 64, 0.05);
+    let w = dense(&mut rng, 32, 64);
+    let mut t = Tape::new();
+    let xv = t.variable(x.clone());
+    let wv = t.param("w", w.view());
+    let y = t.no_grad(|t| t.matmul_t(xv, wv));
+    assert!(t.describe(y).contains("_sparse"), "{}", t.describe(y));
+    let mut d = Tape::new();
+    d.set_sparse_inputs(false);
+    let (xd, wd) = (d.constant(x), d.param("w", w.view()));
+    let yd = d.matmul_t(xd, wd);
+    assert_eq!(bits(t.value(y)), bits(d.value(yd)));
+}
+
+/// `[s, q]·Wᵀ + b` with `s` data and `q` a variable (WQMIX's central mixer): the sparse
+/// part, the dense tail across the 256-column block boundary, and the tail's gradient.
+#[test]
+fn a_dense_tail_after_sparse_data() {
+    let run = |sparse_on: bool| {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(8);
+        let s = sparse(&mut rng, 600, 300, 0.05);
+        let q = dense(&mut rng, 600, 8);
+        let w = dense(&mut rng, 40, 308);
+        let b = dense(&mut rng, 1, 40);
+        let c = dense(&mut rng, 600, 40);
+        let mut t = Tape::new();
+        t.set_sparse_inputs(sparse_on);
+        let sv = t.constant(s);
+        let qv = t.variable(q);
+        let x = t.concat_cols(&[sv, qv]);
+        let (wv, bv, cv) = (t.param("w", w.view()), t.param("b", b.view()), t.constant(c));
+        let y = t.linear(x, wv, Some(bv));
+        let kind = t.describe(y);
+        let loss = weighted_sum(&mut t, y, cv);
+        t.backward(loss);
+        let grads = [wv, bv, qv].map(|v| t.grad(v).expect("a gradient").clone());
+        (t.value(y).clone(), grads, kind)
+    };
+    let (ys, gs, kind) = run(true);
+    assert!(kind.contains("linear_sparse"), "{kind}");
+    let (yd, gd, kind_d) = run(false);
+    assert!(!kind_d.contains("_sparse"), "{kind_d}");
+    assert_eq!(bits(&ys), bits(&yd), "values");
+    for (name, (a, b)) in ["weight", "bias", "tail"].iter().zip(gs.iter().zip(&gd)) {
+        assert_eq!(bits(a), bits(b), "{name} gradient");
+    }
+}
