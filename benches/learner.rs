@@ -10,8 +10,9 @@
 //!   uniform exploration (ε = 1, as in the first updates of a run), so the 0/1 observations
 //!   and states have their real sparsity. `learner/qmix_ovi_step/predprey_dense` is the
 //!   same update on dense random inputs of the same shape.
-//! - `machine/peak`: the machine's f32 peak (an AVX-512 FMA loop) and matrixmultiply on a
-//!   1024² square, for the fraction-of-peak figures of docs/07-performance.md.
+//! - `machine/peak`: the machine's f32 peak (an FMA loop on AVX-512 and/or AVX2, whichever
+//!   the CPU has, named in the id) and matrixmultiply on a 1024² square, for the
+//!   fraction-of-peak figures of docs/07-performance.md.
 //!
 //! Throughput is in rows (samples) for the agent, in updates for learner steps, and in
 //! floating-point operations for `machine/peak`.
@@ -197,7 +198,7 @@ fn bench_step<L: Learner<Batch = Batch>>(
 /// 16 independent AVX-512 FMA chains: 16 × 16 lanes × 2 flops per iteration.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn fma_loop(iters: usize) -> f32 {
+unsafe fn fma_loop_avx512(iters: usize) -> f32 {
     use std::arch::x86_64::*;
     let mut acc = [_mm512_set1_ps(0.0); 16];
     let a = _mm512_set1_ps(0.999_999);
@@ -214,17 +215,53 @@ unsafe fn fma_loop(iters: usize) -> f32 {
     _mm512_reduce_add_ps(s)
 }
 
+/// 12 independent AVX2 FMA chains (enough to cover the FMA latency on two ports):
+/// 12 × 8 lanes × 2 flops per iteration.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_loop_avx2(iters: usize) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm256_set1_ps(0.0); 12];
+    let a = _mm256_set1_ps(0.999_999);
+    let b = _mm256_set1_ps(1e-7);
+    for _ in 0..iters {
+        for x in acc.iter_mut() {
+            *x = _mm256_fmadd_ps(*x, a, b);
+        }
+    }
+    let mut s = _mm256_setzero_ps();
+    for x in acc {
+        s = _mm256_add_ps(s, x);
+    }
+    let mut out = [0f32; 8];
+    // SAFETY: `out` holds 8 f32, the width of the store.
+    unsafe { _mm256_storeu_ps(out.as_mut_ptr(), s) };
+    out.iter().sum()
+}
+
+/// The core's f32 FMA peak with the widest vector unit the CPU has (chosen at run time; the
+/// id names it), and `matrixmultiply` on a 1024² square for comparison. docs/07 divides each
+/// learner bench's matrix-product flops by this peak.
 fn machine_peak(c: &mut Criterion) {
     let mut g = c.benchmark_group("machine/peak");
     g.sample_size(10).measurement_time(Duration::from_secs(3));
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx512f") {
+    {
         let iters = 1 << 20;
-        g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
-        // SAFETY: the CPU supports AVX-512F (checked just above).
-        g.bench_function("fma_avx512_f32", |b| {
-            b.iter(|| black_box(unsafe { fma_loop(black_box(iters)) }))
-        });
+        if std::is_x86_feature_detected!("avx512f") {
+            g.throughput(Throughput::Elements((iters * 16 * 16 * 2) as u64));
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            g.bench_function("fma_avx512_f32", |b| {
+                b.iter(|| black_box(unsafe { fma_loop_avx512(black_box(iters)) }))
+            });
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            g.throughput(Throughput::Elements((iters * 12 * 8 * 2) as u64));
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+            g.bench_function("fma_avx2_f32", |b| {
+                b.iter(|| black_box(unsafe { fma_loop_avx2(black_box(iters)) }))
+            });
+        }
     }
     let n = 1024;
     let mut rng = init::rng(3);

@@ -60,8 +60,8 @@ impl SparseRows {
         // Count first (stopping as soon as the input is too dense), then copy.
         let budget = (SPARSE_MAX_DENSITY * (m * k) as f64) as usize;
         let mut nnz = 0;
-        for &v in sl(x) {
-            nnz += (v != 0.0) as usize;
+        for chunk in sl(x).chunks(4096) {
+            nnz += chunk.iter().filter(|&&v| v != 0.0).count();
             if nnz > budget {
                 return None;
             }
