@@ -106,9 +106,9 @@ impl RnnAgent {
         let mut h = h0;
         let mut hs = Vec::with_capacity(steps);
         for k in 0..steps {
-            let gi = t.slice_rows(gi_all, k * rows, (k + 1) * rows);
             let gh = t.linear(h, p.var(self.rnn.weight_hh), Some(p.var(self.rnn.bias_hh)));
-            h = ovi_nn::gru_gates(t, gi, gh, h);
+            // Step k's rows of the input products, read in place.
+            h = ovi_nn::gru_gates_at(t, gi_all, k * rows, gh, h);
             hs.push(h);
         }
         let h_all = t.concat_rows(&hs);

@@ -22,19 +22,30 @@ use ovi_tape::{CustomOp, GradAcc, Mat, Real, Recycler, Tape, Var};
 /// `∂L/∂gi_r = ∂L/∂gh_r = dr ⊙ r(1 − r)`. Saved: the gates r, z, n (`B × 3H`).
 #[must_use = "ops return a new node"]
 pub fn gru_gates(t: &mut Tape, gi: Var, gh: Var, h: Var) -> Var {
+    gru_gates_at(t, gi, 0, gh, h)
+}
+
+/// [`gru_gates`] with `gi` the rows `row0 .. row0 + B` of `gi_all` (the input products of
+/// every step of an unroll, computed as one matrix product): the same numbers as slicing
+/// those rows out first, without copying them forward or adding the slice's gradient back.
+#[must_use = "ops return a new node"]
+pub fn gru_gates_at(t: &mut Tape, gi_all: Var, row0: usize, gh: Var, h: Var) -> Var {
     let (b, hd) = t.shape(h);
-    if t.shape(gi) != (b, 3 * hd) || t.shape(gh) != (b, 3 * hd) {
+    let (gi_rows, gi_cols) = t.shape(gi_all);
+    if gi_cols != 3 * hd || gi_rows < row0 + b || t.shape(gh) != (b, 3 * hd) {
         panic!(
-            "ovi-nn: `gru_gates`: needs gi, gh: B×3H and h: B×H, got {}, {} and {}",
-            t.describe(gi),
+            "ovi-nn: `gru_gates`: needs B×3H rows of gi from row {row0}, gh: B×3H and h: B×H, got {}, {} and {}",
+            t.describe(gi_all),
             t.describe(gh),
             t.describe(h)
         );
     }
+    let gi = gi_all;
     let mut out = t.buffer(b, hd);
     let mut gates = t.buffer(b, 3 * hd);
     {
-        let (gis, ghs, hs) = (data(t.value(gi)), data(t.value(gh)), data(t.value(h)));
+        let gis = &data(t.value(gi))[row0 * 3 * hd..(row0 + b) * 3 * hd];
+        let (ghs, hs) = (data(t.value(gh)), data(t.value(h)));
         let (o, gt) = (data_mut(&mut out), data_mut(&mut gates));
         // Row by row, with every block as its own exact-length slice so the inner loop
         // has no bounds checks and vectorises.
@@ -84,6 +95,7 @@ pub fn gru_gates(t: &mut Tape, gi: Var, gh: Var, h: Var) -> Var {
         out,
         GruGates {
             parents: [gi, gh, h],
+            row0,
             gates,
         },
     )
@@ -92,8 +104,10 @@ pub fn gru_gates(t: &mut Tape, gi: Var, gh: Var, h: Var) -> Var {
 /// The saved state of one [`gru_gates`] node.
 #[derive(Debug)]
 struct GruGates {
-    /// `[gi, gh, h]`.
+    /// `[gi, gh, h]` (`gi` may hold more rows than this step's).
     parents: [Var; 3],
+    /// This step's first row of `gi`.
+    row0: usize,
     /// The gates r, z, n after their nonlinearities, `B × 3H`.
     gates: Mat,
 }
@@ -136,7 +150,8 @@ impl CustomOp for GruGates {
         }
         let das = data(&da);
         if let Some(d) = acc.grad(gi) {
-            for (d, &a) in data_mut(d).iter_mut().zip(das) {
+            let rows = self.row0 * 3 * hd..(self.row0 + b) * 3 * hd;
+            for (d, &a) in data_mut(d)[rows].iter_mut().zip(das) {
                 *d += a;
             }
         }

@@ -60,7 +60,7 @@ mod store;
 pub use checkpoint::{load_into, save_params, CheckpointError};
 pub use clip::clip_grad_norm;
 pub use gru::GruCell;
-pub use gru_gates::gru_gates;
+pub use gru_gates::{gru_gates, gru_gates_at};
 pub use linear::Linear;
 pub use mlp::Mlp;
 pub use optim::{Adam, Optimizer, OptimizerKind, RmsProp};

@@ -70,3 +70,39 @@ fn gru_gates_gives_a_gradient_only_where_one_is_wanted() {
     }
     assert!(t.grad(gi).is_none() && t.grad(gh).is_none());
 }
+
+/// `gru_gates_at` reads a step's rows of the stacked input products in place: the same
+/// values and the same gradients (of the stacked products, `gh` and `h`) as slicing the
+/// rows out and calling `gru_gates`, bit for bit.
+#[test]
+fn gru_gates_at_equals_slicing_the_rows_out() {
+    use ovi_nn::gru_gates_at;
+    let (b, h, steps) = (3, 4, 3);
+    let vals: Vec<f64> = (0..97).map(|i| ((i * 37) % 41) as f64 / 10.0 - 2.0).collect();
+    let run = |in_place: bool| {
+        let mut t = Tape::new();
+        let gi_all = t.variable(mat(steps * b, 3 * h, &vals));
+        let gh = t.variable(mat(b, 3 * h, &vals[3..]));
+        let mut hv = t.variable(mat(b, h, &vals[9..]));
+        let h0 = hv;
+        let mut outs = Vec::new();
+        for k in 0..steps {
+            hv = if in_place {
+                gru_gates_at(&mut t, gi_all, k * b, gh, hv)
+            } else {
+                let gi = t.slice_rows(gi_all, k * b, (k + 1) * b);
+                gru_gates(&mut t, gi, gh, hv)
+            };
+            outs.push(hv);
+        }
+        let all = t.concat_rows(&outs);
+        let sq = t.square(all);
+        let loss = t.sum(sq);
+        t.backward(loss);
+        let bits = |m: &Mat| m.iter().map(|v| (*v as f64).to_bits()).collect::<Vec<_>>();
+        let grads: Vec<Vec<u64>> =
+            [gi_all, gh, h0].iter().map(|&v| bits(t.grad(v).expect("grad"))).collect();
+        (bits(t.value(all)), grads)
+    };
+    assert_eq!(run(true), run(false));
+}

@@ -59,10 +59,13 @@ impl SparseRows {
         }
         // Count first (stopping as soon as the input is too dense), then copy.
         let budget = (SPARSE_MAX_DENSITY * (m * k) as f64) as usize;
+        // A hidden layer after ReLU is about half zeros: its first 16384 entries tell (an
+        // input dense only at its start takes the dense product, which is merely slower).
         let mut nnz = 0;
-        for chunk in sl(x).chunks(4096) {
+        for (c, chunk) in sl(x).chunks(4096).enumerate() {
             nnz += chunk.iter().filter(|&&v| v != 0.0).count();
-            if nnz > budget {
+            let seen = ((c + 1) * 4096).min(m * k);
+            if nnz > budget || (c == 3 && nnz as f64 > 2.0 * SPARSE_MAX_DENSITY * seen as f64) {
                 return None;
             }
         }
