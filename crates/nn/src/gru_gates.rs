@@ -133,18 +133,30 @@ impl CustomOp for GruGates {
         let mut da = acc.buffer(b, 3 * hd);
         {
             let da = data_mut(&mut da);
-            for i in 0..b {
+            // Row by row with exact-length block slices, as in the forward: no bounds
+            // checks, and each inner loop vectorises.
+            for ((((drow, grow), gtrow), hrow), ghrow) in da
+                .chunks_exact_mut(3 * hd)
+                .zip(gs.chunks_exact(hd))
+                .zip(gt.chunks_exact(3 * hd))
+                .zip(hs.chunks_exact(hd))
+                .zip(ghs.chunks_exact(3 * hd))
+            {
+                let (dr_out, d2) = drow.split_at_mut(hd);
+                let (dz_out, dn_out) = d2.split_at_mut(hd);
+                let (dr_out, dz_out, dn_out) =
+                    (&mut dr_out[..hd], &mut dz_out[..hd], &mut dn_out[..hd]);
+                let (r, z, n) = (&gtrow[..hd], &gtrow[hd..2 * hd], &gtrow[2 * hd..3 * hd]);
+                let (grow, hrow, ghn) = (&grow[..hd], &hrow[..hd], &ghrow[2 * hd..3 * hd]);
                 for j in 0..hd {
-                    let k = i * 3 * hd;
-                    let (r, z, n) = (gt[k + j], gt[k + hd + j], gt[k + 2 * hd + j]);
-                    let gv = gs[i * hd + j];
-                    let dn = gv * (1.0 - z);
-                    let dz = gv * (hs[i * hd + j] - n);
-                    let dan = dn * (1.0 - n * n);
-                    let dr = dan * ghs[k + 2 * hd + j];
-                    da[k + j] = dr * r * (1.0 - r);
-                    da[k + hd + j] = dz * z * (1.0 - z);
-                    da[k + 2 * hd + j] = dan;
+                    let gv = grow[j];
+                    let dn = gv * (1.0 - z[j]);
+                    let dz = gv * (hrow[j] - n[j]);
+                    let dan = dn * (1.0 - n[j] * n[j]);
+                    let dr = dan * ghn[j];
+                    dr_out[j] = dr * r[j] * (1.0 - r[j]);
+                    dz_out[j] = dz * z[j] * (1.0 - z[j]);
+                    dn_out[j] = dan;
                 }
             }
         }
@@ -156,21 +168,28 @@ impl CustomOp for GruGates {
             }
         }
         if let Some(d) = acc.grad(gh) {
-            let d = data_mut(d);
-            for i in 0..b {
-                let k = i * 3 * hd;
-                for j in 0..2 * hd {
-                    d[k + j] += das[k + j];
+            for ((drow, darow), gtrow) in data_mut(d)
+                .chunks_exact_mut(3 * hd)
+                .zip(das.chunks_exact(3 * hd))
+                .zip(gt.chunks_exact(3 * hd))
+            {
+                let (d_rz, d_n) = drow.split_at_mut(2 * hd);
+                for (d, &a) in d_rz.iter_mut().zip(&darow[..2 * hd]) {
+                    *d += a;
                 }
-                for j in 0..hd {
-                    d[k + 2 * hd + j] += das[k + 2 * hd + j] * gt[k + j];
+                for ((d, &a), &r) in d_n.iter_mut().zip(&darow[2 * hd..]).zip(&gtrow[..hd]) {
+                    *d += a * r;
                 }
             }
         }
         if let Some(d) = acc.grad(h) {
-            for (i, drow) in data_mut(d).chunks_exact_mut(hd.max(1)).enumerate() {
-                for (j, dv) in drow.iter_mut().enumerate() {
-                    *dv += gs[i * hd + j] * gt[i * 3 * hd + hd + j];
+            for ((drow, grow), gtrow) in data_mut(d)
+                .chunks_exact_mut(hd.max(1))
+                .zip(gs.chunks_exact(hd.max(1)))
+                .zip(gt.chunks_exact(3 * hd.max(1)))
+            {
+                for ((dv, &gv), &z) in drow.iter_mut().zip(grow).zip(&gtrow[hd..2 * hd]) {
+                    *dv += gv * z;
                 }
             }
         }
