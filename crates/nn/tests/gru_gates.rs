@@ -78,7 +78,9 @@ fn gru_gates_gives_a_gradient_only_where_one_is_wanted() {
 fn gru_gates_at_equals_slicing_the_rows_out() {
     use ovi_nn::gru_gates_at;
     let (b, h, steps) = (3, 4, 3);
-    let vals: Vec<f64> = (0..97).map(|i| ((i * 37) % 41) as f64 / 10.0 - 2.0).collect();
+    let vals: Vec<f64> = (0..97)
+        .map(|i| ((i * 37) % 41) as f64 / 10.0 - 2.0)
+        .collect();
     let run = |in_place: bool| {
         let mut t = Tape::new();
         let gi_all = t.variable(mat(steps * b, 3 * h, &vals));
@@ -100,8 +102,10 @@ fn gru_gates_at_equals_slicing_the_rows_out() {
         let loss = t.sum(sq);
         t.backward(loss);
         let bits = |m: &Mat| m.iter().map(|v| (*v as f64).to_bits()).collect::<Vec<_>>();
-        let grads: Vec<Vec<u64>> =
-            [gi_all, gh, h0].iter().map(|&v| bits(t.grad(v).expect("grad"))).collect();
+        let grads: Vec<Vec<u64>> = [gi_all, gh, h0]
+            .iter()
+            .map(|&v| bits(t.grad(v).expect("grad")))
+            .collect();
         (bits(t.value(all)), grads)
     };
     assert_eq!(run(true), run(false));

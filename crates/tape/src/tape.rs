@@ -367,9 +367,17 @@ mod tests {
         t.clear();
         assert_eq!(t.pool.free_count(len), 2, "both buffers returned");
         t.clear();
-        assert_eq!(t.pool.free_count(len), 2, "an empty clear must not age the pool");
+        assert_eq!(
+            t.pool.free_count(len),
+            2,
+            "an empty clear must not age the pool"
+        );
         let _ = t.constant(Mat::zeros((1, 1)));
         t.clear();
-        assert_eq!(t.pool.free_count(len), 0, "unused through a whole step: dropped");
+        assert_eq!(
+            t.pool.free_count(len),
+            0,
+            "unused through a whole step: dropped"
+        );
     }
 }

@@ -76,7 +76,11 @@ fn check(rows: usize, cols: usize, out: usize, density: f64, seed: u64) {
     assert!(!kinds_d.contains("_sparse"), "sparse inputs off: {kinds_d}");
     assert_eq!(bits(&y1s), bits(&y1d), "linear values");
     assert_eq!(bits(&y2s), bits(&y2d), "matmul_t values");
-    assert_eq!(bits(&gws), bits(&gwd), "weight gradient (two accumulated products)");
+    assert_eq!(
+        bits(&gws),
+        bits(&gwd),
+        "weight gradient (two accumulated products)"
+    );
     assert_eq!(bits(&gbs), bits(&gbd), "bias gradient");
 }
 
@@ -107,7 +111,10 @@ fn dense_inputs_stay_dense() {
         dense(&mut rng, 512, 32),
     );
     let (_, _, _, _, kinds) = run(&x, &w, &b, &c, true);
-    assert!(!kinds.contains("_sparse"), "half the entries nonzero: {kinds}");
+    assert!(
+        !kinds.contains("_sparse"),
+        "half the entries nonzero: {kinds}"
+    );
 }
 
 #[test]
@@ -122,7 +129,10 @@ fn a_non_finite_weight_takes_the_dense_product() {
     let wv = t.param("w", w.view());
     let y = t.matmul_t(xv, wv);
     assert!(!t.describe(y).contains("_sparse"), "{}", t.describe(y));
-    assert!(t.value(y).iter().any(|v| v.is_nan()), "0·∞ reached the output");
+    assert!(
+        t.value(y).iter().any(|v| v.is_nan()),
+        "0·∞ reached the output"
+    );
 }
 
 #[test]
@@ -173,7 +183,11 @@ fn a_dense_tail_after_sparse_data() {
         let sv = t.constant(s);
         let qv = t.variable(q);
         let x = t.concat_cols(&[sv, qv]);
-        let (wv, bv, cv) = (t.param("w", w.view()), t.param("b", b.view()), t.constant(c));
+        let (wv, bv, cv) = (
+            t.param("w", w.view()),
+            t.param("b", b.view()),
+            t.constant(c),
+        );
         let y = t.linear(x, wv, Some(bv));
         let kind = t.describe(y);
         let loss = weighted_sum(&mut t, y, cv);
@@ -189,4 +203,16 @@ fn a_dense_tail_after_sparse_data() {
     for (name, (a, b)) in ["weight", "bias", "tail"].iter().zip(gs.iter().zip(&gd)) {
         assert_eq!(bits(a), bits(b), "{name} gradient");
     }
+}
+
+#[test]
+fn narrow_products_stay_dense() {
+    // Finding the nonzeros would cost more than a product with 8 outputs spends.
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+    let x = sparse(&mut rng, 2048, 64, 0.05);
+    let w = dense(&mut rng, 8, 64);
+    let mut t = Tape::new();
+    let (xv, wv) = (t.constant(x), t.param("w", w.view()));
+    let y = t.matmul_t(xv, wv);
+    assert!(!t.describe(y).contains("_sparse"), "{}", t.describe(y));
 }

@@ -7,8 +7,8 @@ use super::ConcatOp;
 use super::{sl, sl_mut, Op};
 use crate::custom::GradAcc;
 use crate::{Mat, Tape, Var};
-use std::sync::Arc;
 use ndarray::linalg::general_mat_mul;
+use std::sync::Arc;
 
 /// Which of the two plain products made a node (`Linear`, with its bias, is its own group).
 #[derive(Clone, Copy, Debug)]
@@ -115,13 +115,15 @@ impl Tape {
     }
 
     /// Whether `X·Wᵀ` may run on `x`'s nonzeros (`ops/sparse.rs`): sparse inputs are on,
-    /// the weight is finite, and `x` is data (no gradient of it can be asked for) sparse
+    /// the product has at least `SPARSE_MIN_OUTPUTS` outputs, the weight is finite, and `x` is data (no gradient of it can be asked for) sparse
     /// enough — or `x = [X T]` was concatenated from such data `X` and any `T`, which then
     /// runs as a dense tail (`[s, q]` of WQMIX's central mixer). The nonzeros are found once
     /// per input and step: a constant read by several networks (the agents' inputs by the
     /// online, target and central agents; the states by every hypernetwork) is scanned once.
     fn sparse_input(&mut self, x: Var, w: Var) -> Option<(Arc<SparseRows>, Option<Var>)> {
-        if !self.sparse_inputs || !sparse::all_finite(&self.nodes[w.index()].value) {
+        let vw = &self.nodes[w.index()].value;
+        if !self.sparse_inputs || vw.nrows() < sparse::SPARSE_MIN_OUTPUTS || !sparse::all_finite(vw)
+        {
             return None;
         }
         if !(self.grad_enabled && self.nodes[x.index()].requires_grad) {

@@ -36,6 +36,12 @@ pub const SPARSE_MAX_DENSITY: f64 = 0.15;
 /// Inputs smaller than this many entries stay dense (nothing to win).
 const SPARSE_MIN_ENTRIES: usize = 8192;
 
+/// Products narrower than this many outputs stay dense: finding the nonzeros costs a few
+/// nanoseconds per input entry, about what the dense product spends on an entry for 32
+/// outputs (QPLEX's one-hot actions feed products of width 4–8, where the scan cost more
+/// than it saved).
+pub(crate) const SPARSE_MIN_OUTPUTS: usize = 32;
+
 /// A constant input kept as its nonzeros, row by row (compressed sparse rows).
 #[derive(Debug)]
 pub(crate) struct SparseRows {
