@@ -41,7 +41,8 @@ impl Learner for Iql {
     /// `L = Σ m·Σᵢ (Qᵢ(τᵢ, aᵢ) − yᵢ)² / (n·Σ m)`, with
     /// `yᵢ = r + γ(1 − term)·Qᵢ^−(τ'ᵢ, argmax Qᵢ(τ'ᵢ, ·))`.
     fn loss(&self, tape: &mut Tape, p: &Bound, target: &ParamStore, batch: &Batch) -> Loss {
-        let u = Unrolled::new(tape, p, target, &self.agent, None, batch);
+        // `true`: IQL reads the target agents (`u.tq`).
+        let u = Unrolled::new(tape, p, target, &self.agent, None, true, batch);
         let (b, n) = (u.b, u.n);
         // Each agent's target utility at its own greedy next action, values only.
         let next = tape.no_grad(|tape| {
