@@ -5,7 +5,7 @@
 
 use ovi_algo::config::Config;
 use ovi_algo::maven::{Maven, MavenActor, MavenBatch};
-use ovi_algo::run::{create_run_dir, Run};
+use ovi_algo::run::{create_run_dir, Run, RunLock};
 use ovi_algo::runner::{run_episode, Actor};
 use ovi_algo::{overrides, presets, seeds};
 use ovi_tape::{Mat, Tape};
@@ -108,7 +108,8 @@ fn a_rollout_of_batch_size_run_episodes_gives_one_update_and_trains_pi_z_once() 
         ],
     );
     let d = dir("cadence");
-    create_run_dir(&cfg, &d, false).unwrap();
+    let _lock = RunLock::acquire(&d).unwrap();
+    create_run_dir(&cfg, &_lock, false).unwrap();
     let mut run = Run::start(cfg, &d).unwrap();
     run.run_to_end(&mut |_| {}).unwrap();
     // 50 rollouts of 8 one-step episodes; the learner starts once 32 are stored.
@@ -150,7 +151,8 @@ fn uniform_maven_logs_return_per_z_without_a_uniform_block() {
         &["run.t_max=100", "run.test_interval=50"],
     );
     let d = dir("uniform");
-    create_run_dir(&cfg, &d, false).unwrap();
+    let _lock = RunLock::acquire(&d).unwrap();
+    create_run_dir(&cfg, &_lock, false).unwrap();
     let mut run = Run::start(cfg, &d).unwrap();
     run.run_to_end(&mut |_| {}).unwrap();
     let text = std::fs::read_to_string(d.join("metrics.jsonl")).unwrap();
@@ -173,13 +175,15 @@ fn a_resumed_maven_run_continues_exactly() {
         ];
         let full = dir("full");
         let cfg = config(preset, &sets);
-        create_run_dir(&cfg, &full, false).unwrap();
+        let _lock = RunLock::acquire(&full).unwrap();
+        create_run_dir(&cfg, &_lock, false).unwrap();
         Run::start(cfg.clone(), &full)
             .unwrap()
             .run_to_end(&mut |_| {})
             .unwrap();
         let cut = dir("cut");
-        create_run_dir(&cfg, &cut, false).unwrap();
+        let _lock = RunLock::acquire(&cut).unwrap();
+        create_run_dir(&cfg, &_lock, false).unwrap();
         // Interrupt the run 37 steps after its step-200 checkpoint (the work after the
         // checkpoint must be discarded by the resume).
         let mut run = Run::start(cfg, &cut).unwrap();

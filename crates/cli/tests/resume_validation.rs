@@ -59,7 +59,11 @@ fn edit_state(dir: &Path, key: &str, value: serde_json::Value) {
 }
 
 /// Resumes and expects exit 2 with `want` in the message and metrics.jsonl untouched.
+/// The checkpoint's `checksums.json` is removed first (as in a checkpoint written before
+/// checksums): these files are consistent bytes with wrong contents, which the field
+/// checks must catch on their own; `checkpoint_integrity.rs` tests the checksums.
 fn refused(dir: &Path, want: &str) {
+    let _ = std::fs::remove_file(dir.join("checkpoint/checksums.json"));
     let before = std::fs::read(dir.join("metrics.jsonl")).unwrap();
     let o = ovi(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -130,6 +134,6 @@ fn a_buffer_size_edited_between_runs_is_refused() {
     std::fs::write(&p, text.replace("buffer_size = 5000", "buffer_size = 100")).unwrap();
     refused(
         &d,
-        "saved with capacity 5000, but the config has learner.buffer_size = 100",
+        "learner.buffer_size is 100 here but 5000 in the checkpoint's config",
     );
 }

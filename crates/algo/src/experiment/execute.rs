@@ -9,7 +9,9 @@
 
 use super::plan::PlannedRun;
 use crate::config::Config;
-use crate::run::{create_run_dir, Run, RunError, RunState, CHECKPOINT_DIR};
+use crate::run::{
+    create_run_dir, has_checkpoint, read_state, Run, RunError, RunLock, RunState, CHECKPOINT_DIR,
+};
 use rayon::prelude::*;
 use std::fs;
 use std::path::Path;
@@ -100,10 +102,13 @@ fn add_wall_time(dir: &Path, seconds: f64, fresh: bool) -> Result<(), RunError> 
     })
 }
 
-/// Runs one planned run to the end (skipping, resuming or starting it).
+/// Runs one planned run to the end (skipping, resuming or starting it), holding its
+/// directory's lock throughout. A run with a checkpoint is resumed or skipped, never
+/// restarted: a checkpoint that cannot be read is an error, and nothing is deleted.
 pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
     let t0 = Instant::now();
-    if let Some(state) = checkpoint_state(&run.dir) {
+    let lock = RunLock::acquire(&run.dir)?;
+    if has_checkpoint(&run.dir) {
         let on_disk = crate::run::read_run_config(&run.dir)?;
         if on_disk != run.config {
             return Err(RunError::Corrupt {
@@ -111,7 +116,8 @@ pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
                 message: "this run directory holds a different config".into(),
             });
         }
-        if state.t_env >= run.config.run.t_max {
+        let state = read_state(&run.dir)?;
+        if state.t_env >= run.config.run.t_max && state.last_test_t == state.t_env {
             return Ok(Outcome::AlreadyDone);
         }
         let mut r = Run::resume(&run.dir)?;
@@ -119,7 +125,7 @@ pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
         add_wall_time(&run.dir, t0.elapsed().as_secs_f64(), false)?;
         return Ok(Outcome::Resumed);
     }
-    create_run_dir(&run.config, &run.dir, true)?;
+    create_run_dir(&run.config, &lock, true)?;
     let mut r = Run::start(run.config.clone(), &run.dir)?;
     r.run_to_end(&mut |_| {})?;
     add_wall_time(&run.dir, t0.elapsed().as_secs_f64(), true)?;

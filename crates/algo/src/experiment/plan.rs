@@ -89,10 +89,15 @@ pub fn plan_groups(
     Ok(runs)
 }
 
-/// Refuses runs whose non-empty directory holds another config (nothing is written).
+/// Refuses runs whose non-empty directory holds another config, is not a run directory,
+/// or holds a checkpoint that cannot be read (nothing is written, nothing deleted: the
+/// user decides what to do with it).
 pub fn check_existing(runs: &[PlannedRun]) -> Result<(), PlanError> {
+    use crate::run::{has_checkpoint, read_state, LOCK_FILE};
     for r in runs {
-        let empty = std::fs::read_dir(&r.dir).map_or(true, |mut d| d.next().is_none());
+        let empty = std::fs::read_dir(&r.dir).map_or(true, |d| {
+            d.filter_map(Result::ok).all(|e| e.file_name() == LOCK_FILE)
+        });
         if empty {
             continue;
         }
@@ -100,6 +105,13 @@ pub fn check_existing(runs: &[PlannedRun]) -> Result<(), PlanError> {
             Ok(c) if c == r.config => {}
             Ok(_) => return Err(PlanError::DifferentConfig(r.dir.clone())),
             Err(e) => return Err(PlanError::Unreadable(e.to_string())),
+        }
+        if has_checkpoint(&r.dir) {
+            read_state(&r.dir).map_err(|e| {
+                PlanError::Unreadable(format!(
+                    "{e} (the run was left as it is: repair or remove it, then run again)"
+                ))
+            })?;
         }
     }
     Ok(())

@@ -1,14 +1,18 @@
 //! Checkpoints: `checkpoint/` holds `params.safetensors` (online parameters under their
 //! names, target networks under `target.`), `optim.safetensors`, `buffer.bin` and
-//! `state.json` (the run's counters).
+//! `state.json` (the run's counters), `config.toml` (the config it was written under, to
+//! which a resumed run's config is compared) and, written last, `checksums.json` (the
+//! size and CRC-64 of every other file, checked before anything is loaded:
+//! [`super::checksum`]).
 //!
 //! A new checkpoint is written into `checkpoint.tmp/`, then swapped in by renames
 //! (`checkpoint` → `checkpoint.old`, `checkpoint.tmp` → `checkpoint`, remove the old one).
 //! A crash at any point leaves a complete checkpoint under `checkpoint/` or, between the
 //! two renames, under `checkpoint.old/`, which [`load_checkpoint`] falls back to.
 
-use super::{buffer_io, io_err, AnyLearner, RunError};
+use super::{buffer_io, checksum, io_err, AnyLearner, RunError};
 use crate::buffer::ReplayBuffer;
+use crate::config::Config;
 use ovi_nn::checkpoint::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::fs;
@@ -43,6 +47,7 @@ pub struct RunState {
 
 pub(crate) fn save_checkpoint(
     dir: &Path,
+    cfg: &Config,
     state: &RunState,
     learner: &AnyLearner,
     buffer: &ReplayBuffer,
@@ -62,6 +67,8 @@ pub(crate) fn save_checkpoint(
     )?;
     let json = serde_json::to_string_pretty(state).expect("json");
     write_atomic(&tmp.join("state.json"), json.as_bytes())?;
+    write_atomic(&tmp.join("config.toml"), cfg.to_toml_string().as_bytes())?;
+    checksum::write_manifest(&tmp)?;
     if old.exists() {
         fs::remove_dir_all(&old).map_err(io_err(&old))?;
     }
@@ -78,30 +85,87 @@ pub(crate) fn save_checkpoint(
     Ok(())
 }
 
+/// Whether `dir` holds a checkpoint, complete or not (`checkpoint/` or, after a crash
+/// between the swap's renames, `checkpoint.old/`). A run with one is resumed, never
+/// restarted: if it cannot be read, that is an error, and nothing is deleted.
+pub fn has_checkpoint(dir: &Path) -> bool {
+    dir.join(CHECKPOINT_DIR).exists() || dir.join("checkpoint.old").exists()
+}
+
+/// The checkpoint directory to load: `checkpoint/`, or `checkpoint.old/` when a crash
+/// came between the two renames of the swap.
+fn checkpoint_to_load(dir: &Path) -> Result<std::path::PathBuf, RunError> {
+    let cur = dir.join(CHECKPOINT_DIR);
+    let old = dir.join("checkpoint.old");
+    if cur.join("state.json").exists() {
+        Ok(cur)
+    } else if !cur.exists() && old.join("state.json").exists() {
+        Ok(old)
+    } else if cur.exists() {
+        Err(RunError::Corrupt {
+            path: cur.join("state.json"),
+            message: "missing: the checkpoint is incomplete (nothing was deleted)".into(),
+        })
+    } else {
+        Err(RunError::Corrupt {
+            path: cur,
+            message: "no checkpoint in this run directory".into(),
+        })
+    }
+}
+
+/// Parses a `state.json`, naming the field of any problem.
+pub fn parse_state(path: &Path, text: &str) -> Result<RunState, RunError> {
+    serde_json::from_str(text).map_err(|e| RunError::Corrupt {
+        path: path.to_path_buf(),
+        message: super::config_diff::elide(&e.to_string(), 300),
+    })
+}
+
+/// The counters of the checkpoint in `dir`, verified against its checksums: an error
+/// (never `None`) when there is a checkpoint that cannot be read.
+pub fn read_state(dir: &Path) -> Result<RunState, RunError> {
+    let ck = checkpoint_to_load(dir)?;
+    checksum::verify(&ck)?;
+    let path = ck.join("state.json");
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    parse_state(&path, &text)
+}
+
+/// The config the checkpoint in `dir` was written under (`None` for checkpoints written
+/// before it was saved with them).
+pub fn checkpoint_config(dir: &Path) -> Result<Option<Config>, RunError> {
+    let ck = checkpoint_to_load(dir)?;
+    let path = ck.join("config.toml");
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    let corrupt = |message: String| RunError::Corrupt {
+        path: path.clone(),
+        message,
+    };
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| corrupt(e.to_string()))?;
+    crate::config::upgrade_flat_learner(&mut table);
+    Config::from_table(table)
+        .map(Some)
+        .map_err(|e| corrupt(e.to_string()))
+}
+
 /// Loads the last complete checkpoint of the run in `dir` into `learner`; returns the
-/// counters and the replay buffer.
+/// counters and the replay buffer. Every file is first checked against the checkpoint's
+/// checksums.
 pub fn load_checkpoint(
     dir: &Path,
     learner: &mut AnyLearner,
 ) -> Result<(RunState, ReplayBuffer), RunError> {
-    let cur = dir.join(CHECKPOINT_DIR);
-    let old = dir.join("checkpoint.old");
-    let ck = if cur.join("state.json").exists() {
-        cur
-    } else if old.join("state.json").exists() {
-        old
-    } else {
-        return Err(RunError::Corrupt {
-            path: cur,
-            message: "no checkpoint in this run directory".into(),
-        });
-    };
+    let ck = checkpoint_to_load(dir)?;
+    checksum::verify(&ck)?;
     let state_path = ck.join("state.json");
     let text = fs::read_to_string(&state_path).map_err(io_err(&state_path))?;
-    let state: RunState = serde_json::from_str(&text).map_err(|e| RunError::Corrupt {
-        path: state_path.clone(),
-        message: e.to_string(),
-    })?;
+    let state = parse_state(&state_path, &text)?;
     learner.load(&ck, state.last_target_update)?;
     let buf_path = ck.join("buffer.bin");
     let bytes = fs::read(&buf_path).map_err(io_err(&buf_path))?;

@@ -9,12 +9,18 @@
 
 mod buffer_io;
 mod checkpoint;
+pub mod checksum;
+pub mod config_diff;
 mod learner_any;
+pub mod lock;
 mod metrics;
 pub mod validate;
 
-pub use checkpoint::{load_checkpoint, RunState, CHECKPOINT_DIR};
+pub use checkpoint::{
+    checkpoint_config, has_checkpoint, load_checkpoint, read_state, RunState, CHECKPOINT_DIR,
+};
 pub use learner_any::{AnyLearner, RunLearner};
+pub use lock::{RunLock, LOCK_FILE};
 
 use crate::buffer::ReplayBuffer;
 use crate::config::Config;
@@ -57,8 +63,12 @@ pub enum RunError {
         /// The error.
         source: std::io::Error,
     },
-    /// A loss became NaN or infinite; the last checkpoint is intact.
-    #[error("non-finite loss at update {update} (t_env {t_env}): `{term}` = {value}; the last checkpoint is intact")]
+    /// A loss became NaN or infinite; the last checkpoint (if any) is intact.
+    #[error("non-finite loss at update {update} (t_env {t_env}): `{term}` = {value}; {}",
+        match .last_checkpoint {
+            Some(t) => format!("the last checkpoint (t_env {t}) is intact"),
+            None => "no checkpoint had been written yet".to_string(),
+        })]
     NonFinite {
         /// The update number.
         update: u64,
@@ -68,10 +78,22 @@ pub enum RunError {
         term: &'static str,
         /// Its value.
         value: f64,
+        /// `t_env` of the last checkpoint written, if one was.
+        last_checkpoint: Option<u64>,
     },
     /// The environment refused an action (a bug).
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// Another process holds the directory's lock.
+    #[error("{} is in use by {}; wait for it to finish (or stop it) and try again",
+        .path.display(),
+        .holder.as_ref().map_or("another process (its lock file names none)".to_string(), |h| h.to_string()))]
+    Locked {
+        /// The run or sweep directory.
+        path: PathBuf,
+        /// Who holds it, as its lock file says.
+        holder: Option<lock::Holder>,
+    },
 }
 
 impl RunError {
@@ -79,7 +101,10 @@ impl RunError {
     pub fn is_input(&self) -> bool {
         matches!(
             self,
-            RunError::Config(_) | RunError::Exists(_) | RunError::Corrupt { .. }
+            RunError::Config(_)
+                | RunError::Exists(_)
+                | RunError::Corrupt { .. }
+                | RunError::Locked { .. }
         ) || matches!(self, RunError::Checkpoint(e) if !matches!(e, CheckpointError::Io { .. }))
     }
 }
@@ -115,28 +140,101 @@ pub struct RunSummary {
     pub final_test_return: f64,
 }
 
-/// Creates `dir` for a new run of `cfg` (refusing a non-empty one unless `force`) and writes
-/// the resolved `config.toml`.
-pub fn create_run_dir(cfg: &Config, dir: &Path, force: bool) -> Result<(), RunError> {
-    if dir.exists() {
-        let non_empty = fs::read_dir(dir).map_err(io_err(dir))?.next().is_some();
-        if non_empty && !force {
+/// The files and folders `ovi` writes into a run directory (besides [`LOCK_FILE`], which is
+/// never removed): only these are removed when a run is replaced (`--force`).
+pub const RUN_FILES: &[&str] = &[
+    "config.toml",
+    "metrics.jsonl",
+    "timing.json",
+    CHECKPOINT_DIR,
+    "checkpoint.tmp",
+    "checkpoint.old",
+];
+
+/// Whether `dir` looks like a run directory: a `config.toml` beside a `metrics.jsonl`, a
+/// checkpoint or (unless `ignore_lock`) a lock file. A directory holding only a
+/// `config.toml` (a project folder, a hand-written config) is not one.
+pub fn is_run_dir(dir: &Path, ignore_lock: bool) -> bool {
+    let has = |name: &str| dir.join(name).exists();
+    has("config.toml")
+        && (RUN_FILES[1..].iter().any(|f| has(f)) || (!ignore_lock && has(LOCK_FILE)))
+}
+
+/// The entries of `dir` other than its lock file (none when it does not exist).
+fn entries_besides_lock(dir: &Path) -> Result<Vec<std::ffi::OsString>, RunError> {
+    match fs::read_dir(dir) {
+        Ok(rd) => Ok(rd
+            .filter_map(|e| e.ok().map(|e| e.file_name()))
+            .filter(|n| n != LOCK_FILE)
+            .collect()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(RunError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        }),
+    }
+}
+
+/// Checks, writing nothing, that a new run may be created in `dir`: it is missing or
+/// empty, or `force` is given and it is a run directory ([`is_run_dir`]).
+pub fn check_new_run_dir(dir: &Path, force: bool) -> Result<(), RunError> {
+    if entries_besides_lock(dir)?.is_empty() {
+        return Ok(());
+    }
+    if !force {
+        return Err(RunError::Exists(dir.to_path_buf()));
+    }
+    if !is_run_dir(dir, false) {
+        return Err(not_a_run_dir(dir));
+    }
+    Ok(())
+}
+
+fn not_a_run_dir(dir: &Path) -> RunError {
+    RunError::Corrupt {
+        path: dir.to_path_buf(),
+        message: "not a run directory (no config.toml beside a metrics.jsonl or checkpoint): \
+                  --force only replaces run directories; choose another --out"
+            .into(),
+    }
+}
+
+/// Creates the locked directory `lock.dir()` for a new run of `cfg` and writes the resolved
+/// `config.toml`. A non-empty directory is refused unless `force`; with `force` it must be
+/// a run directory, and only the files `ovi` writes there ([`RUN_FILES`]) are removed —
+/// anything else the user put there stays.
+pub fn create_run_dir(cfg: &Config, lock: &RunLock, force: bool) -> Result<(), RunError> {
+    let dir = lock.dir();
+    let entries = entries_besides_lock(dir)?;
+    if !entries.is_empty() {
+        if !force {
             return Err(RunError::Exists(dir.to_path_buf()));
         }
-        if non_empty && !dir.join("config.toml").exists() {
-            // Forcing deletes the directory: only ever one that a run created.
-            return Err(RunError::Corrupt {
-                path: dir.to_path_buf(),
-                message: "not a run directory (no config.toml); only run directories are \
-                          replaced"
-                    .into(),
-            });
+        // A lock file this process just created is no evidence of a run.
+        if !is_run_dir(dir, lock.created()) {
+            return Err(not_a_run_dir(dir));
         }
-        if non_empty {
-            fs::remove_dir_all(dir).map_err(io_err(dir))?;
+        for name in entries {
+            let text = name.to_string_lossy();
+            // A temporary of an interrupted atomic write: `.NAME.tmp-PID-N`.
+            let temp_of = text
+                .strip_prefix('.')
+                .and_then(|t| t.split_once(".tmp-"))
+                .map(|(n, _)| n);
+            let ours = RUN_FILES.contains(&text.as_ref())
+                || temp_of.is_some_and(|n| RUN_FILES.contains(&n));
+            if !ours {
+                continue;
+            }
+            let path = dir.join(&name);
+            let removed = if path.is_dir() {
+                fs::remove_dir_all(&path)
+            } else {
+                fs::remove_file(&path)
+            };
+            removed.map_err(io_err(&path))?;
         }
     }
-    fs::create_dir_all(dir).map_err(io_err(dir))?;
     let path = dir.join("config.toml");
     ovi_nn::checkpoint::write_atomic(&path, cfg.to_toml_string().as_bytes())?;
     Ok(())
@@ -210,6 +308,24 @@ impl Run {
     /// it held then.
     pub fn resume(dir: &Path) -> Result<Run, RunError> {
         let cfg = read_run_config(dir)?;
+        if let Some(saved) = checkpoint_config(dir)? {
+            if let Some((key, now, then)) = config_diff::unsafe_differences(&cfg, &saved)
+                .into_iter()
+                .next()
+            {
+                return Err(RunError::Corrupt {
+                    path: dir.join("config.toml"),
+                    message: format!(
+                        "{key} is {} here but {} in the checkpoint's config: the saved \
+                         networks, optimiser and buffer belong to the old value; only {} may \
+                         change on resume",
+                        config_diff::show(&now),
+                        config_diff::show(&then),
+                        config_diff::SAFE_ON_RESUME.join(", ")
+                    ),
+                });
+            }
+        }
         let mut run = Run::start_without_files(cfg, dir)?;
         let (state, buffer) = load_checkpoint(dir, &mut run.learner)?;
         let corrupt = |file: &str, message: String| RunError::Corrupt {
@@ -345,6 +461,7 @@ impl Run {
                     t_env: self.state.t_env,
                     term: e.term,
                     value: e.value,
+                    last_checkpoint: self.last_checkpoint(),
                 })?;
             self.state.updates += 1;
             self.acc.update(&report);
@@ -457,6 +574,7 @@ impl Run {
         self.state.last_target_update = self.learner.last_target_update();
         checkpoint::save_checkpoint(
             &self.dir,
+            &self.cfg,
             &self.state,
             &self.learner,
             &self.buffer,
@@ -467,6 +585,11 @@ impl Run {
     /// The run directory.
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+
+    /// `t_env` of the checkpoint on disk, if there is a readable one.
+    fn last_checkpoint(&self) -> Option<u64> {
+        read_state(&self.dir).ok().map(|s| s.t_env)
     }
 }
 

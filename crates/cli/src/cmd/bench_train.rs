@@ -3,7 +3,7 @@
 
 use crate::cmd::train::{resolve_config, run_error};
 use crate::CliError;
-use ovi_algo::run::{create_run_dir, Run};
+use ovi_algo::run::{create_run_dir, Run, RunLock};
 use serde_json::json;
 use std::time::Instant;
 
@@ -34,7 +34,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     set.push("run.test_episodes=1".into());
     let (cfg, _) = resolve_config(Some(&args.preset), None, None, &set).map_err(CliError::input)?;
     let dir = std::env::temp_dir().join(format!("ovi-bench-train-{}", std::process::id()));
-    create_run_dir(&cfg, &dir, true).map_err(run_error)?;
+    let lock = RunLock::acquire(&dir).map_err(run_error)?;
+    create_run_dir(&cfg, &lock, true).map_err(run_error)?;
     let spec = cfg.env.build().map_err(CliError::input)?.spec();
     let buffer_size = cfg.learner.buffer_size;
     let mut run = Run::start(cfg, &dir).map_err(run_error)?;

@@ -17,7 +17,7 @@ use ovi_algo::experiment::{
     execute, expand, failures, grid_points, run_status, GridAxis, GridError, GridPoint, Outcome,
     PlannedRun as SweepRun,
 };
-use ovi_algo::run::create_run_dir;
+use ovi_algo::run::{create_run_dir, RunLock};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -106,7 +106,10 @@ struct Plan {
 pub fn run(args: Args) -> Result<(), CliError> {
     let plan = plan(&args)?;
     check_existing(&plan.runs).map_err(existing_error)?;
-    // Everything is valid: only now is anything written.
+    // Everything is valid: only now is anything written. The sweep directory's lock is
+    // held until the sweep ends, so the same sweep cannot run twice at once (each run
+    // directory has its own lock as well, for tasks started by a scheduler).
+    let _lock = RunLock::acquire(&args.out).map_err(crate::cmd::train::run_error)?;
     let out = create_dirs(&plan, &args.out)?;
     let statuses: Vec<&'static str> = plan
         .runs
@@ -236,7 +239,8 @@ fn create_dirs(plan: &Plan, out: &Path) -> Result<PathBuf, CliError> {
         .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", out.display())))?;
     for r in &plan.runs {
         if !r.dir.join("config.toml").exists() {
-            create_run_dir(&r.config, &r.dir, true).map_err(crate::cmd::train::run_error)?;
+            let lock = RunLock::acquire(&r.dir).map_err(crate::cmd::train::run_error)?;
+            create_run_dir(&r.config, &lock, true).map_err(crate::cmd::train::run_error)?;
         }
     }
     out.canonicalize()

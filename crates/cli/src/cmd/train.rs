@@ -2,7 +2,10 @@
 
 use crate::CliError;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use ovi_algo::run::{create_run_dir, Progress, Run, RunError};
+use ovi_algo::run::{
+    check_new_run_dir, config_diff, create_run_dir, has_checkpoint, read_run_config, Progress, Run,
+    RunError, RunLock,
+};
 use ovi_algo::{overrides, presets, Config, ConfigError};
 use std::path::{Path, PathBuf};
 
@@ -15,8 +18,8 @@ pub struct Args {
     /// A TOML config file.
     #[arg(long, conflicts_with = "resume")]
     pub config: Option<PathBuf>,
-    /// Override the config's seed.
-    #[arg(long)]
+    /// Override the config's seed (0 ..= 2^63 − 1: configs store it as a TOML integer).
+    #[arg(long, value_parser = parse_seed)]
     pub seed: Option<u64>,
     /// The run directory (default `runs/<preset or file>-seed<N>`).
     #[arg(long)]
@@ -27,8 +30,13 @@ pub struct Args {
     /// Overwrite an existing run directory.
     #[arg(long)]
     pub force: bool,
-    /// Continue the run in this directory from its last checkpoint.
-    #[arg(long, value_name = "DIR")]
+    /// Continue the run in this directory from its last checkpoint (its own config.toml;
+    /// change a resumable key there, not with --set).
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = ["set", "seed", "out", "force", "resume_or_start"]
+    )]
     pub resume: Option<PathBuf>,
     /// Resume the run in `--out` if it has a checkpoint, else start it (for schedulers).
     #[arg(long)]
@@ -80,6 +88,22 @@ pub fn resolve_config(
     Ok((cfg, label))
 }
 
+/// Parses `--seed`: a decimal integer that a TOML config can hold.
+pub fn parse_seed(text: &str) -> Result<u64, String> {
+    let v: u64 = text
+        .trim()
+        .parse()
+        .map_err(|e| format!("`{}`: {e}", config_diff::elide(text, 40)))?;
+    if v > i64::MAX as u64 {
+        return Err(format!(
+            "{v} is above the largest seed, 2^63 − 1 = {} (configs store seeds as TOML \
+             integers)",
+            i64::MAX
+        ));
+    }
+    Ok(v)
+}
+
 /// Maps a run error to the CLI's exit codes (and names the flag that overrides a refusal).
 pub fn run_error(e: RunError) -> CliError {
     if let RunError::Exists(_) = &e {
@@ -92,10 +116,14 @@ pub fn run_error(e: RunError) -> CliError {
     }
 }
 
-/// Runs `ovi train`.
+/// Runs `ovi train`. The run directory's lock is held from before anything is written
+/// until the run ends.
 pub fn run(args: Args) -> Result<(), CliError> {
-    let mut run = if let Some(dir) = &args.resume {
-        Run::resume(dir).map_err(run_error)?
+    let (_lock, mut run) = if let Some(dir) = &args.resume {
+        // Refuse a directory that is not a run before creating a lock file in it.
+        read_run_config(dir).map_err(run_error)?;
+        let lock = RunLock::acquire(dir).map_err(run_error)?;
+        (lock, Run::resume(dir).map_err(run_error)?)
     } else {
         let (cfg, label) = resolve_config(
             args.preset.as_deref(),
@@ -108,17 +136,32 @@ pub fn run(args: Args) -> Result<(), CliError> {
             .out
             .clone()
             .unwrap_or_else(|| PathBuf::from(format!("runs/{label}-seed{}", cfg.seed)));
-        if args.resume_or_start
-            && dir
-                .join(ovi_algo::run::CHECKPOINT_DIR)
-                .join("state.json")
-                .exists()
-        {
+        // Nothing is written before these checks pass.
+        if !(args.resume_or_start && has_checkpoint(&dir)) {
+            check_new_run_dir(&dir, args.force || args.resume_or_start).map_err(run_error)?;
+        }
+        let lock = RunLock::acquire(&dir).map_err(run_error)?;
+        // Decided under the lock: another process may have checkpointed meanwhile.
+        let run = if args.resume_or_start && has_checkpoint(&dir) {
+            let on_disk = read_run_config(&dir).map_err(run_error)?;
+            if let Some((key, given, there)) =
+                config_diff::differences(&cfg, &on_disk).into_iter().next()
+            {
+                return Err(CliError::input(format!(
+                    "{}: {key} is {} in the given config but {} in the run's config.toml; \
+                     the run is left as it is (edit its config.toml and use --resume, or \
+                     choose another --out)",
+                    dir.display(),
+                    config_diff::show(&given),
+                    config_diff::show(&there)
+                )));
+            }
             Run::resume(&dir).map_err(run_error)?
         } else {
-            create_run_dir(&cfg, &dir, args.force || args.resume_or_start).map_err(run_error)?;
+            create_run_dir(&cfg, &lock, args.force || args.resume_or_start).map_err(run_error)?;
             Run::start(cfg, &dir).map_err(run_error)?
-        }
+        };
+        (lock, run)
     };
     let bar = progress_bar(run.cfg.run.t_max, args.quiet);
     let summary = run
