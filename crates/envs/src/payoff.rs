@@ -17,6 +17,10 @@ use serde::{Deserialize, Serialize, Serializer};
 
 use crate::error::ConfigError;
 
+/// The largest payoff magnitude a config may give (`1e15`): its square stays finite in
+/// 32-bit floats.
+pub const MAX_PAYOFF: f64 = 1e15;
+
 /// A number or an array of nested tables, as read from config (possibly ragged until
 /// [`Payoff::from_nested`] checks it).
 #[derive(Clone, Debug, PartialEq)]
@@ -285,6 +289,16 @@ fn flatten(
         (Nested::Value(v), false) => {
             if !v.is_finite() {
                 return Err(ConfigError::invalid(path.clone(), "a finite number", v));
+            }
+            if v.abs() > MAX_PAYOFF {
+                // Rewards are stored as 32-bit floats and the TD loss squares them: larger
+                // values overflow to infinity (issue 18, case 10).
+                return Err(ConfigError::invalid(
+                    path.clone(),
+                    "a number of magnitude at most 1e15 (rewards are 32-bit floats, and the \
+                     loss squares them)",
+                    v,
+                ));
             }
             out.push(*v);
             Ok(())

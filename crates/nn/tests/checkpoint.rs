@@ -361,3 +361,28 @@ fn write_atomic_replaces_bytes() {
     write_atomic(&path, b"short").unwrap();
     assert_eq!(std::fs::read(&path).unwrap(), b"short");
 }
+
+/// Issue 18, case 4: a parameter file extended to 100 GB (`truncate -s 100G`, sparse here)
+/// is refused from its header, before its data are read into memory; so is one cut short.
+#[test]
+fn a_file_longer_or_shorter_than_its_header_describes_is_refused_unread() {
+    let d = dir();
+    let path = d.path().join("params.safetensors");
+    let store = agent(1);
+    save_params(&path, &store).unwrap();
+    let len = std::fs::metadata(&path).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+    f.set_len(100 << 30).unwrap();
+    let t0 = std::time::Instant::now();
+    let err = load_into(&mut agent(2), &path).unwrap_err().to_string();
+    assert!(
+        err.contains("the file is 107374182400 bytes but its header describes")
+            && err.contains(&format!("describes {len}")),
+        "{err}"
+    );
+    // Reading 100 GB would take minutes; refusing it from the header takes no time.
+    assert!(t0.elapsed() < std::time::Duration::from_secs(5));
+    f.set_len(len - 4).unwrap();
+    let err = load_into(&mut agent(2), &path).unwrap_err().to_string();
+    assert!(err.contains("data offsets"), "{err}");
+}

@@ -154,6 +154,38 @@ pub fn checkpoint_config(dir: &Path) -> Result<Option<Config>, RunError> {
         .map_err(|e| corrupt(e.to_string()))
 }
 
+/// Refuses a checkpoint whose tensors (parameters, optimiser state) hold NaN or infinity,
+/// naming the first such tensor: a diverged network would otherwise act (the argmax of
+/// NaN is action 0) and report returns as if it had learned.
+fn check_finite(ck: &Path) -> Result<(), RunError> {
+    let mut names: Vec<_> = fs::read_dir(ck)
+        .map_err(io_err(ck))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+        .collect();
+    names.sort();
+    for path in names {
+        let file = ovi_nn::checkpoint::load_tensors(&path)?;
+        for t in &file.tensors {
+            let bad = t.data.iter().filter(|x| !x.is_finite()).count();
+            if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
+                return Err(RunError::Corrupt {
+                    path,
+                    message: format!(
+                        "tensor `{}` holds {} at index {i} ({bad} of its {} values are not \
+                         finite): the network diverged or the file was damaged, and a \
+                         non-finite network is not loaded",
+                        t.name,
+                        t.data[i],
+                        t.data.len()
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Loads the last complete checkpoint of the run in `dir` into `learner`; returns the
 /// counters and the replay buffer. Every file is first checked against the checkpoint's
 /// checksums.
@@ -166,6 +198,7 @@ pub fn load_checkpoint(
     let state_path = ck.join("state.json");
     let text = fs::read_to_string(&state_path).map_err(io_err(&state_path))?;
     let state = parse_state(&state_path, &text)?;
+    check_finite(&ck)?;
     learner.load(&ck, state.last_target_update)?;
     let buf_path = ck.join("buffer.bin");
     let bytes = fs::read(&buf_path).map_err(io_err(&buf_path))?;

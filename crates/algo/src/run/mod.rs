@@ -81,6 +81,18 @@ pub enum RunError {
         /// `t_env` of the last checkpoint written, if one was.
         last_checkpoint: Option<u64>,
     },
+    /// A test return overflowed: no metrics line or checkpoint is written with it (JSON has
+    /// no infinity; the checkpoint would not load).
+    #[error(
+        "the test return at t_env {t_env} is {value}: rewards this large overflow; nothing \
+             was written for this log point"
+    )]
+    NonFiniteReturn {
+        /// Environment steps so far.
+        t_env: u64,
+        /// The value.
+        value: f64,
+    },
     /// The environment refused an action (a bug).
     #[error(transparent)]
     Env(#[from] EnvError),
@@ -490,6 +502,12 @@ impl Run {
         let mean =
             |f: &dyn Fn(&EpisodeStats) -> f64| tests.iter().map(f).sum::<f64>() / n.max(1) as f64;
         let test_return = mean(&|s| s.ret);
+        if !test_return.is_finite() {
+            return Err(RunError::NonFiniteReturn {
+                t_env: self.state.t_env,
+                value: test_return,
+            });
+        }
         let mut line = Map::new();
         line.insert("t_env".into(), Value::from(self.state.t_env));
         line.insert("episode".into(), Value::from(self.state.episode));

@@ -13,9 +13,10 @@ use std::path::PathBuf;
 pub struct Args {
     /// The run directory.
     pub dir: PathBuf,
-    /// Number of greedy episodes.
-    #[arg(long, default_value_t = 32)]
-    pub episodes: usize,
+    /// Number of greedy episodes (1 ..= 1000000).
+    #[arg(long, default_value_t = 32,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub episodes: u32,
     /// Seed of the test episodes' environments.
     #[arg(long, default_value_t = 12345)]
     pub seed: u64,
@@ -27,7 +28,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut env = cfg.env.build().map_err(CliError::input)?;
     let mut learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
     let (state, _) = load_checkpoint(&args.dir, &mut learner).map_err(run_error)?;
-    let summary = evaluate(&learner, env.as_mut(), args.episodes, args.seed)
+    let summary = evaluate(&learner, env.as_mut(), args.episodes as usize, args.seed)
         .map_err(|e| CliError::Other(e.into()))?;
     let mut out = serde_json::json!({
         "run": args.dir.display().to_string(),

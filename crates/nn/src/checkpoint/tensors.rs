@@ -357,10 +357,37 @@ impl RawFile {
                 format!("the header is {n} bytes, over the {MAX_HEADER}-byte limit"),
             ));
         }
-        // `len` is the real size of the file, so this allocation is bounded by it.
+        // The header first (at most MAX_HEADER bytes), then the data section only when the
+        // file's size is the one the header describes: a file extended with zeros (even to
+        // 100 GB, sparse) is refused before its data are read.
+        let n = n as usize;
+        let mut header = vec![0u8; n];
+        f.read_exact(&mut header)
+            .map_err(|e| CheckpointError::io(path, "reading the header", e))?;
+        let data_len = len - 8 - n as u64;
+        let data_len_usize = usize::try_from(data_len).map_err(|_| {
+            CheckpointError::format(path, format!("{len} bytes do not fit in memory"))
+        })?;
+        let (entries, metadata) = parse_header(path, &header, data_len_usize)?;
+        let described = entries.iter().map(|e| e.range.end).max().unwrap_or(0) as u64;
+        if described != data_len {
+            return Err(CheckpointError::format(
+                path,
+                format!(
+                    "the file is {len} bytes but its header describes {} (extended, \
+                     truncated or not written by a safetensors writer); nothing was read \
+                     past the header",
+                    8 + n as u64 + described
+                ),
+            ));
+        }
+        // `len` is the real size of the file and matches the header, so this allocation
+        // is bounded by what the tensors need.
         let mut buf = Vec::with_capacity(len as usize);
         buf.extend_from_slice(&n8);
-        f.take(len - 8)
+        buf.extend_from_slice(&header);
+        drop(header);
+        f.take(data_len)
             .read_to_end(&mut buf)
             .map_err(|e| CheckpointError::io(path, "reading", e))?;
         if buf.len() as u64 != len {
@@ -369,8 +396,6 @@ impl RawFile {
                 "the file changed size while being read",
             ));
         }
-        let n = n as usize;
-        let (entries, metadata) = parse_header(path, &buf[8..8 + n], buf.len() - 8 - n)?;
         // The crate's own validation: contiguous offsets covering the whole data section.
         SafeTensors::deserialize(&buf).map_err(|e| CheckpointError::format(path, e.to_string()))?;
         Ok(RawFile {
