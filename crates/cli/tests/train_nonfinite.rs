@@ -30,9 +30,13 @@ fn non_finite_loss_stops_the_run_naming_the_term_and_keeps_the_last_checkpoint()
         stderr.contains("non-finite loss at update"),
         "stderr: {stderr}"
     );
-    assert!(stderr.contains("`loss"), "the term is named: {stderr}");
+    // The component that overflowed, not the total it makes non-finite.
     assert!(
-        stderr.contains("last checkpoint is intact"),
+        stderr.contains("`loss_td` = "),
+        "the term is named: {stderr}"
+    );
+    assert!(
+        stderr.contains("the last checkpoint (t_env ") && stderr.contains(") is intact"),
         "stderr: {stderr}"
     );
 
@@ -49,4 +53,49 @@ fn non_finite_loss_stops_the_run_naming_the_term_and_keeps_the_last_checkpoint()
         "eval: {}",
         String::from_utf8_lossy(&eval.stderr)
     );
+}
+
+/// Runs a preset with a huge learning rate; expects exit 1 with the non-finite-loss error
+/// naming a component term, and no panic (issue 18, case 2: softmax used to panic).
+fn diverges(preset: &str, lr: &str, checkpoint_interval: &str) -> String {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ovi"))
+        .args(["train", "--preset", preset, "--quiet", "--out"])
+        .arg(tmp.path().join("run"))
+        .args(["--set", &format!("learner.lr={lr}")])
+        .args(["--set", "run.test_interval=10"])
+        .args([
+            "--set",
+            &format!("run.checkpoint_interval={checkpoint_interval}"),
+        ])
+        .args(["--set", "run.t_max=300"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{preset}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{preset}: {stderr}");
+    assert!(
+        stderr.contains("non-finite loss at update") && !stderr.contains("`loss` ="),
+        "{preset}: {stderr}"
+    );
+    stderr
+}
+
+#[test]
+fn maven_and_qplex_ovi_at_huge_learning_rates_reach_the_error_instead_of_a_panic() {
+    for (preset, lr) in [
+        ("matrix-ovi/maven", "1e20"),
+        ("matrix-ovi/maven-hier", "1e38"),
+        ("matrix-ovi/qplex-ovi", "1e38"),
+    ] {
+        let e = diverges(preset, lr, "10");
+        assert!(e.contains("is intact"), "{e}");
+    }
+}
+
+#[test]
+fn without_a_checkpoint_the_error_does_not_claim_one() {
+    let e = diverges("matrix-ovi/qplex-ovi", "1e38", "0");
+    assert!(e.contains("no checkpoint had been written yet"), "{e}");
+    assert!(!e.contains("intact"), "{e}");
 }

@@ -68,3 +68,45 @@ fn the_scalar_relu_of_the_infer_paths_agrees_with_the_tape_bit_for_bit() {
         assert_eq!(a.to_bits(), b.to_bits());
     }
 }
+
+/// Issue 18, case 2: a row of (log-)softmax whose allowed entries are all NaN or −∞ (a
+/// diverged network's logits) gives NaN, as PyTorch does, instead of a panic; a row with
+/// one NaN among finite entries is NaN throughout; a fully masked row still panics (a
+/// programming error), see `panics.rs`.
+#[test]
+fn softmax_of_nan_or_minus_infinity_rows_is_nan_not_a_panic() {
+    let rows = [
+        [NAN, NAN, NAN],
+        [Real::NEG_INFINITY, Real::NEG_INFINITY, Real::NEG_INFINITY],
+        [1.0, NAN, 2.0],
+    ];
+    for log in [false, true] {
+        for row in rows {
+            let mut t = Tape::new();
+            let x = t.variable(Mat::from_shape_vec((1, 3), row.to_vec()).unwrap());
+            let y = if log {
+                t.log_softmax(x, None)
+            } else {
+                t.softmax(x, None)
+            };
+            let v = t.value(y);
+            assert!(v.iter().all(|z| z.is_nan()), "{row:?} (log {log}): {v:?}");
+            let s = t.sum(y);
+            t.backward(s);
+        }
+        // Masked entries stay 0; the allowed ones are NaN.
+        let mut t = Tape::new();
+        let x = t.constant(Mat::from_shape_vec((1, 3), vec![NAN, 5.0, NAN]).unwrap());
+        let mask = ndarray::Array2::from_shape_vec((1, 3), vec![true, false, true]).unwrap();
+        let y = if log {
+            t.log_softmax(x, Some(&mask))
+        } else {
+            t.softmax(x, Some(&mask))
+        };
+        let v = t.value(y);
+        assert!(
+            v[[0, 0]].is_nan() && v[[0, 2]].is_nan() && v[[0, 1]] == 0.0,
+            "{v:?}"
+        );
+    }
+}

@@ -31,9 +31,16 @@ impl TrainReport {
         self.diagnostics.push((name, value));
     }
 
-    /// The first non-finite term, if any.
+    /// The first non-finite term, if any: a component (`td_loss`, `opt_loss`, …) before
+    /// the total `loss` it makes non-finite, so that the error names the culprit.
     pub fn check_finite(&self) -> Result<(), NonFiniteLoss> {
-        match self.terms.iter().find(|(_, v)| !v.is_finite()) {
+        let bad = |&&(name, v): &&(&'static str, f64)| !v.is_finite() && name != "loss";
+        let first = self
+            .terms
+            .iter()
+            .find(bad)
+            .or_else(|| self.terms.iter().find(|(_, v)| !v.is_finite()));
+        match first {
             Some(&(term, value)) => Err(NonFiniteLoss { term, value }),
             None => Ok(()),
         }

@@ -66,16 +66,28 @@ impl Tape {
             .enumerate()
         {
             let mut max = Real::NEG_INFINITY;
+            let mut any = false;
             for (j, &v) in xrow.iter().enumerate() {
-                if allowed(i, j) && v > max {
-                    max = v;
+                if allowed(i, j) {
+                    any = true;
+                    if v > max {
+                        max = v;
+                    }
                 }
             }
-            if max == Real::NEG_INFINITY {
+            if !any {
                 panic!(
                     "ovi-tape: `{kind}`: row {i} of {} has no allowed entry",
                     self.describe(x)
                 );
+            }
+            if max == Real::NEG_INFINITY {
+                // Every allowed entry is NaN or −∞: the result is NaN, as in PyTorch, so
+                // that the loss reports it instead of a panic here.
+                for (j, o) in orow.iter_mut().enumerate() {
+                    *o = if allowed(i, j) { Real::NAN } else { 0.0 };
+                }
+                continue;
             }
             let mut z = 0.0;
             for (j, (o, &v)) in orow.iter_mut().zip(xrow).enumerate() {
