@@ -140,9 +140,11 @@ fn non_finite_weights_are_refused_naming_the_tensor() {
 
 #[test]
 fn eval_of_zero_episodes_is_an_error() {
-    let o = ovi(&["eval", "/nonexistent-ovi-run", "--episodes", "0"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("--episodes"), "{}", stderr(&o));
+    for n in ["0", "1e12", "1000000000000"] {
+        let o = ovi(&["eval", "/nonexistent-ovi-run", "--episodes", n]);
+        assert_eq!(o.status.code(), Some(2), "{n}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--episodes"), "{n}: {}", stderr(&o));
+    }
 }
 
 #[test]

@@ -14,6 +14,7 @@ pub mod config_diff;
 mod learner_any;
 pub mod lock;
 mod metrics;
+pub mod resources;
 pub mod validate;
 
 pub use checkpoint::{

@@ -60,7 +60,14 @@ pub struct Args {
     /// No per-run progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// The memory one run may need (`32G`; default: this machine's memory divided among
+    /// `--jobs`); every point's estimate is checked before anything is written.
+    #[arg(long, value_name = "SIZE", value_parser = crate::cmd::train::parse_max_memory)]
+    pub max_memory: Option<f64>,
 }
+
+/// The most runs one sweep may hold (points × seeds), checked before it is expanded.
+pub const MAX_RUNS: u64 = 100_000;
 
 /// Where `--run` runs the sweep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -194,8 +201,40 @@ fn plan(args: &Args) -> Result<Plan, CliError> {
         .to_toml_string()
         .parse()
         .expect("a serialised config parses");
+    // The size first, by arithmetic: a grid of 10^9 runs is refused at once.
+    let n_points = axes
+        .iter()
+        .try_fold(1u64, |p, a| p.checked_mul(a.values.len() as u64));
+    let n_runs = n_points.and_then(|p| p.checked_mul(args.seeds));
+    if n_runs.is_none_or(|n| n > MAX_RUNS) {
+        return Err(CliError::input(format!(
+            "--grid/--seeds: the sweep would hold {} runs ({} points × {} seeds), more than \
+             the {MAX_RUNS} one sweep may hold; split it into several sweeps",
+            n_runs.map_or("over 2^64".to_string(), |n| n.to_string()),
+            n_points.map_or("over 2^64".to_string(), |n| n.to_string()),
+            args.seeds
+        )));
+    }
     let points = grid_points(&axes);
     let runs = expand(&table, &points, args.seeds, &args.out).map_err(grid_error)?;
+    // Memory: each of the `--jobs` runs at a time must fit.
+    let jobs = args.jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |j| j as usize,
+    );
+    let limit = args.max_memory.or_else(|| {
+        ovi_algo::run::resources::machine_memory().map(|m| m / jobs.min(runs.len()).max(1) as f64)
+    });
+    // Emitted job files run elsewhere: only a local sweep (or an explicit limit) is checked.
+    let check = args.run.is_some() || args.max_memory.is_some();
+    for r in runs
+        .iter()
+        .step_by(per_point_seeds(args.seeds))
+        .filter(|_| check)
+    {
+        crate::cmd::train::check_resources(&r.config, limit)
+            .map_err(|e| CliError::input(format!("{}: {e}", r.group)))?;
+    }
     let per_point = args.seeds as usize;
     let point_of = (0..runs.len()).map(|k| k / per_point).collect();
     let rel = runs
@@ -222,6 +261,10 @@ fn plan(args: &Args) -> Result<Plan, CliError> {
         point_of,
         rel,
     })
+}
+
+fn per_point_seeds(seeds: u64) -> usize {
+    seeds.max(1) as usize
 }
 
 /// A grid error with the flags named.

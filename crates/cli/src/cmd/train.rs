@@ -44,6 +44,21 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// The memory a run may need (`32G`, `512M`; default: this machine's memory). A
+    /// config whose estimate exceeds it is refused before anything is written.
+    #[arg(long, value_name = "SIZE", value_parser = parse_max_memory)]
+    pub max_memory: Option<f64>,
+}
+
+/// Parses `--max-memory`.
+pub fn parse_max_memory(text: &str) -> Result<f64, String> {
+    ovi_algo::run::resources::parse_size(text)
+}
+
+/// Refuses `cfg` when its memory estimate exceeds `max_memory` (default: the machine's).
+pub fn check_resources(cfg: &Config, max_memory: Option<f64>) -> Result<(), CliError> {
+    let spec = cfg.env.build().map_err(CliError::input)?.spec();
+    ovi_algo::run::resources::check_memory(cfg, &spec, max_memory).map_err(CliError::Input)
 }
 
 /// Resolves `--preset`/`--config`, `--seed` and `--set` into a validated config.
@@ -121,7 +136,8 @@ pub fn run_error(e: RunError) -> CliError {
 pub fn run(args: Args) -> Result<(), CliError> {
     let (_lock, mut run) = if let Some(dir) = &args.resume {
         // Refuse a directory that is not a run before creating a lock file in it.
-        read_run_config(dir).map_err(run_error)?;
+        let cfg = read_run_config(dir).map_err(run_error)?;
+        check_resources(&cfg, args.max_memory)?;
         let lock = RunLock::acquire(dir).map_err(run_error)?;
         (lock, Run::resume(dir).map_err(run_error)?)
     } else {
@@ -137,6 +153,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             .clone()
             .unwrap_or_else(|| PathBuf::from(format!("runs/{label}-seed{}", cfg.seed)));
         // Nothing is written before these checks pass.
+        check_resources(&cfg, args.max_memory)?;
         if !(args.resume_or_start && has_checkpoint(&dir)) {
             check_new_run_dir(&dir, args.force || args.resume_or_start).map_err(run_error)?;
         }
