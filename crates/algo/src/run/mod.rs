@@ -17,8 +17,10 @@ mod metrics;
 pub mod resources;
 pub mod validate;
 
+pub use buffer_io::{decode as decode_buffer, encode as encode_buffer};
 pub use checkpoint::{
-    checkpoint_config, has_checkpoint, load_checkpoint, read_state, RunState, CHECKPOINT_DIR,
+    checkpoint_config, has_checkpoint, load_checkpoint, parse_state, read_state, RunState,
+    CHECKPOINT_DIR,
 };
 pub use learner_any::{AnyLearner, RunLearner};
 pub use lock::{RunLock, LOCK_FILE};

@@ -38,8 +38,37 @@ struct SweepMember {
 pub fn run(args: Args) -> Result<(), CliError> {
     let (points, members) = read_sweep(&args.dir)?;
     let mut collected: Vec<Member> = Vec::new();
+    let mut seen = std::collections::HashMap::new();
     for m in &members {
+        // Each seed of a point counts once: a run listed twice, or copied under another
+        // seed, would pass for an extra seed and shrink the standard error.
+        let canonical = m.dir.canonicalize().unwrap_or_else(|_| m.dir.clone());
+        for key in [
+            format!("{}\u{0}{}", m.point, m.seed),
+            canonical.display().to_string(),
+        ] {
+            if let Some(first) = seen.insert(key, m.dir.clone()) {
+                return Err(CliError::input(format!(
+                    "{}: point `{}` seed {} (in {}) is listed twice in {SWEEP_JSON} (also {}); \
+                     each run counts once",
+                    args.dir.display(),
+                    m.point,
+                    m.seed,
+                    m.dir.display(),
+                    first.display()
+                )));
+            }
+        }
         let cfg = read_run_config(&m.dir).map_err(CliError::input)?;
+        if cfg.seed != m.seed {
+            return Err(CliError::input(format!(
+                "{}: holds a run of seed {}, but {SWEEP_JSON} lists it as seed {} (a copied \
+                 run directory?); each run counts once",
+                m.dir.display(),
+                cfg.seed,
+                m.seed
+            )));
+        }
         collected.push(Member {
             group: m.point.clone(),
             seed: m.seed,

@@ -112,11 +112,17 @@ struct Plan {
 /// Runs `ovi sweep`.
 pub fn run(args: Args) -> Result<(), CliError> {
     let plan = plan(&args)?;
-    check_existing(&plan.runs).map_err(existing_error)?;
-    // Everything is valid: only now is anything written. The sweep directory's lock is
-    // held until the sweep ends, so the same sweep cannot run twice at once (each run
-    // directory has its own lock as well, for tasks started by a scheduler).
+    // The grid is valid. The sweep directory's lock is held from here until the sweep
+    // ends, so the same sweep cannot run twice at once, and the existing runs are read
+    // under it (each run directory has its own lock as well, for scheduler tasks).
+    let fresh = !args.out.exists();
     let _lock = RunLock::acquire(&args.out).map_err(crate::cmd::train::run_error)?;
+    if let Err(e) = check_existing(&plan.runs) {
+        if fresh {
+            let _ = std::fs::remove_dir_all(&args.out);
+        }
+        return Err(existing_error(e));
+    }
     let out = create_dirs(&plan, &args.out)?;
     let statuses: Vec<&'static str> = plan
         .runs
