@@ -527,3 +527,36 @@ fn a_previous_output_survives_a_failed_run() {
     assert_eq!(code, 2);
     assert_eq!(std::fs::read(s.path("g.safetensors")).unwrap(), b"old");
 }
+
+/// Issue 18, case 11: NaN weights are refused naming the tensor, unless asked for; with
+/// `--allow-non-finite` NaN propagates to the output, as in PyTorch (ReLU keeps NaN).
+#[test]
+fn nan_weights_are_refused_unless_allowed_and_then_propagate() {
+    let nan_fc1 = |w: &mut Vec<NamedTensor>| {
+        let t = w.iter_mut().find(|t| t.name == "fc1.weight").unwrap();
+        t.data.iter_mut().for_each(|x| *x = f32::NAN as _);
+    };
+    let s = Setup::new("rnn_agent", "rnn-agent", nan_fc1, keep);
+    s.assert_rejected(&[
+        "tensor `fc1.weight` holds NaN at index 0",
+        "--allow-non-finite",
+    ]);
+    let o = Command::new(env!("CARGO_BIN_EXE_ovi"))
+        .args(["grads", "--module", "rnn-agent", "--allow-non-finite"])
+        .arg("--weights")
+        .arg(s.path("w.safetensors"))
+        .arg("--inputs")
+        .arg(s.path("i.safetensors"))
+        .arg("--out")
+        .arg(s.path("g.safetensors"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = load_tensors(s.path("g.safetensors")).unwrap();
+    let q = out.get("q").expect("the forward value");
+    assert!(
+        q.data.iter().all(|x| x.is_nan()),
+        "NaN disappeared: {:?}",
+        q.data
+    );
+}

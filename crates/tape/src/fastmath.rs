@@ -19,6 +19,9 @@ pub fn exp(x: Real) -> Real {
         // integer, read back with integer arithmetic (no libm call, no saturating float→int
         // conversion, so the loop vectorises).
         const SHIFT: f32 = 12_582_912.0;
+        // NaN stays NaN (as in libm and PyTorch): the clamp below would turn it into −87,
+        // and a diverged network's sigmoids into numbers. A select, so it vectorises.
+        let nan = x.is_nan();
         #[allow(clippy::manual_clamp)] // `clamp` adds a NaN check that stops vectorisation
         let x = x.max(-87.0).min(88.0);
         let shifted = x * std::f32::consts::LOG2_E + SHIFT;
@@ -38,7 +41,11 @@ pub fn exp(x: Real) -> Real {
                 .wrapping_add(127)
                 << 23,
         );
-        p * scale
+        if nan {
+            f32::NAN
+        } else {
+            p * scale
+        }
     }
     #[cfg(feature = "f64")]
     {

@@ -93,6 +93,10 @@ pub struct Args {
     /// Element type of the output file.
     #[arg(long, value_enum, default_value_t = Dtype::F32)]
     pub dtype: Dtype,
+    /// Differentiate weights that hold NaN or infinity (refused otherwise); NaN then
+    /// propagates as in PyTorch.
+    #[arg(long)]
+    pub allow_non_finite: bool,
 }
 
 /// Runs `ovi grads`: checks both files, computes, writes `--out`, prints a summary line.

@@ -350,14 +350,14 @@ fn matrix_learner(dir: &Path) -> Result<Option<MatrixRun>, CliError> {
     if !dir.join(ovi_algo::run::CHECKPOINT_DIR).exists() {
         return Ok(None);
     }
-    let cfg = ovi_algo::run::read_run_config(dir).map_err(|e| CliError::Other(e.into()))?;
+    let cfg = ovi_algo::run::read_run_config(dir).map_err(crate::cmd::train::run_error)?;
     let EnvConfig::Matrix(m) = &cfg.env else {
         return Ok(None);
     };
     let payoff = m.validated_payoff().map_err(CliError::input)?;
     let env = cfg.env.build().map_err(CliError::input)?;
     let mut learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
-    load_checkpoint(dir, &mut learner).map_err(|e| CliError::Other(e.into()))?;
+    load_checkpoint(dir, &mut learner).map_err(crate::cmd::train::run_error)?;
     Ok(Some((cfg, payoff, learner)))
 }
 

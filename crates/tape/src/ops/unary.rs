@@ -419,7 +419,12 @@ impl Elementwise for Clamp {
         UnaryOp::Clamp(self)
     }
     fn f(self, x: Real) -> Real {
-        x.max(self.0).min(self.1)
+        // `max`/`min` drop NaN; PyTorch's clamp keeps it.
+        if x.is_nan() {
+            x
+        } else {
+            x.max(self.0).min(self.1)
+        }
     }
     fn df(self, x: Real, _: Real) -> Real {
         if self.0 <= x && x <= self.1 {

@@ -96,6 +96,9 @@ pub(crate) fn load(args: &Args) -> Result<Job, CliError> {
     let mut weight_problems = Vec::new();
     let mut input_problems = Vec::new();
     let weights = read(&args.weights, &mut weight_problems);
+    if let (Some(f), false) = (&weights, args.allow_non_finite) {
+        non_finite(f, &mut weight_problems);
+    }
     let inputs = read(&args.inputs, &mut input_problems);
     let built = weights.and_then(|f| build(args.module, &f, &mut weight_problems));
     let widths = built.as_ref().map(|b| widths(&b.model));
@@ -110,7 +113,9 @@ pub(crate) fn load(args: &Args) -> Result<Job, CliError> {
         )
     });
     match (built, inputs) {
-        (Some(b), Some(inputs)) if b.clean && input_problems.is_empty() => {
+        (Some(b), Some(inputs))
+            if b.clean && weight_problems.is_empty() && input_problems.is_empty() =>
+        {
             debug_assert!(weight_problems.is_empty());
             Ok(Job {
                 store: b.store,
@@ -121,6 +126,22 @@ pub(crate) fn load(args: &Args) -> Result<Job, CliError> {
             })
         }
         _ => Err(report(args, &weight_problems, &input_problems)),
+    }
+}
+
+/// Every weight tensor holding NaN or infinity, named with its first such index.
+fn non_finite(f: &TensorFile, problems: &mut Vec<String>) {
+    for t in &f.tensors {
+        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
+            let k = t.data.iter().filter(|x| !x.is_finite()).count();
+            problems.push(format!(
+                "tensor `{}` holds {} at index {i} ({k} of its {} values are not finite); \
+                 pass --allow-non-finite to differentiate it anyway",
+                t.name,
+                t.data[i],
+                t.data.len()
+            ));
+        }
     }
 }
 
