@@ -83,8 +83,28 @@ where
     match result {
         Ok(()) => 0,
         Err(e) => {
-            eprintln!("ovi: error: {e}");
+            eprintln!("ovi: error: {}", elide_message(&e.to_string()));
             e.exit_code()
         }
     }
+}
+
+/// The longest line of an error message, in characters; longer ones (a value quoted from a
+/// huge file) are cut with a count of what was left out.
+pub const MAX_LINE: usize = 1000;
+/// The most lines an error message prints.
+pub const MAX_LINES: usize = 200;
+
+/// `msg` with every line cut to [`MAX_LINE`] characters and at most [`MAX_LINES`] lines.
+pub fn elide_message(msg: &str) -> String {
+    let lines: Vec<&str> = msg.lines().collect();
+    let mut out: Vec<String> = lines
+        .iter()
+        .take(MAX_LINES)
+        .map(|l| ovi_algo::run::config_diff::elide(l, MAX_LINE))
+        .collect();
+    if lines.len() > MAX_LINES {
+        out.push(format!("… ({} more lines)", lines.len() - MAX_LINES));
+    }
+    out.join("\n")
 }

@@ -185,3 +185,42 @@ fn the_largest_u64_seed_is_refused_with_its_limit_not_as_minus_one() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("2^63") && !err.contains("-1"), "{err}");
 }
+
+#[test]
+fn a_huge_value_in_a_config_gives_a_short_message() {
+    let d = std::env::temp_dir().join(format!("ovi-integrity-long-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let cfg = d.join("big.toml");
+    let o = ovi(&["presets", "show", "matrix-ovi/vdn"]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("algo = "))
+        .unwrap()
+        .to_string();
+    let huge = format!("algo = \"{}\"", "x".repeat(5_000_000));
+    std::fs::write(&cfg, text.replace(&line, &huge)).unwrap();
+    let out = d.join("run");
+    let o = ovi(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        &stderr(&o)[..200.min(o.stderr.len())]
+    );
+    assert!(
+        o.stderr.len() < 20_000,
+        "{} bytes of message",
+        o.stderr.len()
+    );
+    assert!(stderr(&o).contains("more characters"), "{}", stderr(&o));
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -422,7 +422,7 @@ fn an_existing_run_directory_is_refused_without_force_and_replaced_with_it() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("--force"), "{stderr}");
     assert!(out.join("notes.txt").exists());
-    // --force starts over.
+    // --force starts over, removing only what ovi wrote (issue 18: the user's files stay).
     let o = ovi()
         .arg("train")
         .args(SHORT)
@@ -432,7 +432,10 @@ fn an_existing_run_directory_is_refused_without_force_and_replaced_with_it() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(!out.join("notes.txt").exists());
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
     assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), first);
 }
 
