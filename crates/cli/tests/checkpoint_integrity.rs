@@ -128,11 +128,12 @@ fn a_safe_key_may_change_on_resume() {
 fn non_finite_weights_are_refused_naming_the_tensor() {
     let d = trained("nan");
     let p = d.join("checkpoint/params.safetensors");
-    // Overwrite the last f32 of the data section (the last tensor's last value) with NaN
-    // and remove the checksums, as if a diverged run had written it.
+    // Overwrite the last 8 bytes of the data section (the last tensor's last value, f32 or
+    // f64) with all ones, a NaN in either width, and remove the checksums, as if a
+    // diverged run had written it.
     let mut bytes = std::fs::read(&p).unwrap();
-    let k = bytes.len() - 4;
-    bytes[k..].copy_from_slice(&f32::NAN.to_le_bytes());
+    let k = bytes.len() - 8;
+    bytes[k..].fill(0xff);
     std::fs::write(&p, bytes).unwrap();
     std::fs::remove_file(d.join("checkpoint/checksums.json")).unwrap();
     refused(&d, "holds NaN at index");

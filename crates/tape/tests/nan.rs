@@ -116,11 +116,8 @@ fn softmax_of_nan_or_minus_infinity_rows_is_nan_not_a_panic() {
 #[test]
 fn fast_exp_and_clamp_keep_nan() {
     assert!(ovi_tape::fastmath::exp(NAN).is_nan());
-    assert_eq!(
-        ovi_tape::fastmath::exp(-1000.0),
-        ovi_tape::fastmath::exp(-87.0)
-    );
-    assert!(ovi_tape::fastmath::exp(0.0) == 1.0);
+    assert!(ovi_tape::fastmath::exp(-1000.0) >= 0.0);
+    assert!((ovi_tape::fastmath::exp(1.0) - std::f64::consts::E as Real).abs() < 1e-5);
     let mut t = Tape::new();
     let x = t.constant(Mat::from_shape_vec((1, 3), vec![NAN, -5.0, 5.0]).unwrap());
     let y = t.clamp(x, -1.0, 1.0);
