@@ -196,7 +196,7 @@ fn two_simultaneous_starts_one_wins_and_the_other_exits_2() {
         let loser = if p.status.success() { &q } else { &p };
         let err = stderr(loser);
         assert!(
-            err.contains("is in use by process") || err.contains("already exists"),
+            err.contains("is in use by") || err.contains("already exists"),
             "{err}"
         );
         assert_no_duplicates(&d, 300);

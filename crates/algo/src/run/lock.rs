@@ -74,9 +74,18 @@ impl RunLock {
         match file.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
+                // The holder writes its record just after taking the lock: give it a moment.
+                let mut holder = read_holder(&mut file);
+                for _ in 0..20 {
+                    if holder.is_some() {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                    holder = read_holder(&mut file);
+                }
                 return Err(RunError::Locked {
                     path: dir.to_path_buf(),
-                    holder: read_holder(&mut file),
+                    holder,
                 });
             }
             Err(fs::TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => {
