@@ -21,9 +21,9 @@ use ndarray::Array2;
 use ovi_algo::batch::Batch;
 use ovi_algo::buffer::{Episode, Packed};
 use ovi_algo::config::{Algo, Config, LearnerConfig};
+use ovi_algo::learner::{factored::Factored, ovi::Ovi, Driver, Learner};
 use ovi_algo::presets;
 use ovi_algo::runner::{run_episode, Actor};
-use ovi_algo::learner::{factored::Factored, ovi::Ovi, Driver, Learner};
 use ovi_envs::EnvSpec;
 use ovi_mixers::RnnAgent;
 use ovi_nn::{init, ParamStore};
@@ -134,7 +134,11 @@ fn collected_batch(preset: &str, episodes: usize, seed: u64) -> (Config, Batch) 
     let mut rng = init::rng(seed);
     let mut actor = Uniform(spec.n_actions);
     let eps: Vec<Episode> = (0..episodes as u64)
-        .map(|k| run_episode(env.as_mut(), &mut actor, seed + k, 1.0, &mut rng).expect("env").0)
+        .map(|k| {
+            run_episode(env.as_mut(), &mut actor, seed + k, 1.0, &mut rng)
+                .expect("env")
+                .0
+        })
         .collect();
     let refs: Vec<&Episode> = eps.iter().collect();
     (cfg, Batch::from_episodes(&refs, spec))
@@ -162,9 +166,21 @@ fn learner_steps(c: &mut Criterion) {
     bench_step::<Factored>(&mut g, "qmix_step/smac8m", &cfg, SMAC8M, &batch);
     let (preset, real) = collected_batch("pred-prey/qmix-ovi", 32, 1);
     assert_eq!(real.spec, PREDPREY, "the preset's predator-prey shape");
-    bench_step::<Ovi>(&mut g, "qmix_ovi_step/predprey", &preset.learner, PREDPREY, &real);
+    bench_step::<Ovi>(
+        &mut g,
+        "qmix_ovi_step/predprey",
+        &preset.learner,
+        PREDPREY,
+        &real,
+    );
     let dense = synthetic_batch(PREDPREY, 32, false, 1);
-    bench_step::<Ovi>(&mut g, "qmix_ovi_step/predprey_dense", &preset.learner, PREDPREY, &dense);
+    bench_step::<Ovi>(
+        &mut g,
+        "qmix_ovi_step/predprey_dense",
+        &preset.learner,
+        PREDPREY,
+        &dense,
+    );
     g.finish();
 }
 

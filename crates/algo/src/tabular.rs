@@ -138,6 +138,7 @@ impl RunLearner for TabularOvi {
             terms: vec![("loss", d), ("instructor_abs_td", d)],
             grad_norm: 0.0,
             diagnostics: vec![],
+            ..TrainReport::default()
         })
     }
 

@@ -26,6 +26,7 @@
 mod driver;
 pub mod factored;
 pub mod heads;
+pub mod inspect;
 pub mod ovi;
 pub mod qtran;
 pub mod report;

@@ -13,17 +13,22 @@ pub struct TrainReport {
     pub grad_norm: f64,
     /// Algorithm-specific diagnostics.
     pub diagnostics: Vec<(&'static str, f64)>,
+    /// The tape node of every term of [`TrainReport::terms`], in the same order (valid
+    /// until the tape is cleared): what [`super::inspect::term_gradients`] differentiates.
+    pub term_nodes: Vec<(&'static str, Var)>,
 }
 
 impl TrainReport {
     /// Appends the loss term `name` with the value of the 1 × 1 node `v`.
     pub fn term(&mut self, tape: &Tape, name: &'static str, v: Var) {
         self.terms.push((name, tape.scalar_value(v) as f64));
+        self.term_nodes.push((name, v));
     }
 
     /// Puts the total `("loss", v)` first, before the terms already reported.
     pub fn total_first(&mut self, tape: &Tape, v: Var) {
         self.terms.insert(0, ("loss", tape.scalar_value(v) as f64));
+        self.term_nodes.insert(0, ("loss", v));
     }
 
     /// Appends the diagnostic `name`.

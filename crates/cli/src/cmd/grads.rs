@@ -25,9 +25,11 @@
 //! (exit status 2) naming the tensor and the expected and found shapes, and no output
 //! file is written.
 
+mod batch;
 mod check;
 mod compute;
 mod inputs;
+mod learner;
 mod output;
 mod weights;
 
@@ -74,19 +76,75 @@ pub enum Dtype {
     F64,
 }
 
+/// The learners `ovi grads --learner` can differentiate (every learner whose update reads
+/// a plain batch: MAVEN's batch carries its latent z, tabular OVI has no gradient).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LearnerName {
+    /// VDN.
+    Vdn,
+    /// QMIX.
+    Qmix,
+    /// QPLEX.
+    Qplex,
+    /// CW-QMIX.
+    CwQmix,
+    /// OW-QMIX.
+    OwQmix,
+    /// QTRAN.
+    Qtran,
+    /// QMIX-OVI.
+    QmixOvi,
+    /// QPLEX-OVI.
+    QplexOvi,
+}
+
+impl LearnerName {
+    /// The algorithm of `learner.algo`.
+    pub fn algo(self) -> ovi_algo::config::Algo {
+        use ovi_algo::config::Algo;
+        match self {
+            LearnerName::Vdn => Algo::Vdn,
+            LearnerName::Qmix => Algo::Qmix,
+            LearnerName::Qplex => Algo::Qplex,
+            LearnerName::CwQmix => Algo::CwQmix,
+            LearnerName::OwQmix => Algo::OwQmix,
+            LearnerName::Qtran => Algo::Qtran,
+            LearnerName::QmixOvi => Algo::QmixOvi,
+            LearnerName::QplexOvi => Algo::QplexOvi,
+        }
+    }
+}
+
 /// Arguments of `ovi grads`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The module the weights describe.
-    #[arg(long, value_enum)]
-    pub module: Module,
-    /// safetensors file of the module's parameters (PyTorch names, no component prefix).
+    /// The module the weights describe (with --inputs).
+    #[arg(
+        long,
+        value_enum,
+        required_unless_present = "learner",
+        conflicts_with = "learner"
+    )]
+    pub module: Option<Module>,
+    /// The learner whose whole update is differentiated (with --config and --batch).
+    #[arg(long, value_enum, requires_all = ["config", "batch"])]
+    pub learner: Option<LearnerName>,
+    /// With --learner: the TOML run config (as `ovi train --config`) fixing the
+    /// environment and the learner's settings; its `learner.algo` is replaced by --learner.
+    #[arg(long, requires = "learner")]
+    pub config: Option<PathBuf>,
+    /// With --learner: the batch (safetensors, pymarl EpisodeBatch layout).
+    #[arg(long, requires = "learner")]
+    pub batch: Option<PathBuf>,
+    /// safetensors file of the parameters (--module: the module's PyTorch names, no
+    /// component prefix; --learner: online and `target.` networks under their checkpoint
+    /// names).
     #[arg(long)]
     pub weights: PathBuf,
-    /// safetensors file of the inputs (qmix: agent_qs, states; qplex: also actions,
-    /// max_q_i; rnn-agent: inputs [T, B, in], hidden).
-    #[arg(long)]
-    pub inputs: PathBuf,
+    /// With --module: safetensors file of the inputs (qmix: agent_qs, states; qplex: also
+    /// actions, max_q_i; rnn-agent: inputs [T, B, in], hidden).
+    #[arg(long, required_unless_present = "learner", conflicts_with = "learner")]
+    pub inputs: Option<PathBuf>,
     /// Where to write the forward value and the gradients (safetensors, atomically).
     #[arg(long)]
     pub out: PathBuf,
@@ -95,14 +153,47 @@ pub struct Args {
     pub dtype: Dtype,
 }
 
-/// Runs `ovi grads`: checks both files, computes, writes `--out`, prints a summary line.
+/// The arguments of `ovi grads --module`.
+#[derive(Debug)]
+pub(crate) struct ModuleArgs {
+    pub module: Module,
+    pub weights: PathBuf,
+    pub inputs: PathBuf,
+    pub out: PathBuf,
+    pub dtype: Dtype,
+}
+
+/// Runs `ovi grads`: checks every file, computes, writes `--out`, prints a summary line.
 ///
 /// # Errors
 /// [`CliError::Input`] (exit status 2) when a file cannot be read or its tensors do not
-/// describe the module and its inputs (every problem is listed), or when `--out` names one
-/// of the input files; [`CliError::Other`] (exit status 1) when the output cannot be
-/// written.
+/// describe the module (or learner) and its inputs (every problem is listed), or when
+/// `--out` names one of the input files; [`CliError::Other`] (exit status 1) when the
+/// output cannot be written.
 pub fn run(args: Args) -> Result<(), CliError> {
+    match (args.learner, args.module, args.inputs) {
+        (Some(learner), _, _) => learner::run(learner::LearnerArgs {
+            learner,
+            config: args.config.expect("clap requires --config"),
+            batch: args.batch.expect("clap requires --batch"),
+            weights: args.weights,
+            out: args.out,
+            dtype: args.dtype,
+        }),
+        (None, Some(module), Some(inputs)) => run_module(ModuleArgs {
+            module,
+            weights: args.weights,
+            inputs,
+            out: args.out,
+            dtype: args.dtype,
+        }),
+        _ => Err(CliError::input(
+            "give --module M --inputs I, or --learner L --config C --batch B",
+        )),
+    }
+}
+
+fn run_module(args: ModuleArgs) -> Result<(), CliError> {
     output::refuse_overwriting_inputs(&args)?;
     let job = check::load(&args)?;
     let result = compute::run(&job);

@@ -14,7 +14,7 @@ use ovi_nn::ParamStore;
 
 use super::inputs::{check_inputs, input_specs, InputSpec};
 use super::weights::{build, widths};
-use super::{Args, Module};
+use super::{Module, ModuleArgs as Args};
 use crate::CliError;
 
 /// A module rebuilt from its weights.
