@@ -328,9 +328,16 @@ def update(algo, joint, net, tgt, batch, decisions):
 
     # QPLEX-OVI: KL(pi_i || pi_I^i) over the available actions, pi_I held constant.
     av = avail[:, :T]
-    neg = torch.full_like(q_i, -float("inf"))
-    log_pi = F.log_softmax(torch.where(av, q[:, :T], neg), dim=-1)
-    log_pi_i = F.log_softmax(torch.where(av, q_i.detach(), neg), dim=-1)
+
+    def log_softmax_available(x):
+        """log softmax over the available entries (finite everywhere; the unavailable
+        entries are discarded below), so that no -inf enters the backward."""
+        m = masked_max(x.detach(), av).unsqueeze(-1)
+        z = torch.where(av, (x - m).exp(), torch.zeros_like(x)).sum(-1, keepdim=True)
+        return x - (z.log() + m)
+
+    log_pi = log_softmax_available(q[:, :T])
+    log_pi_i = log_softmax_available(q_i.detach())
     kl_terms = torch.where(av, log_pi.exp() * (log_pi - log_pi_i), torch.zeros_like(q_i))
     kl = kl_terms.sum(-1).sum(-1).reshape(B * T, 1)
     terms["loss_td"] = mmean(td2)
@@ -394,6 +401,9 @@ def results(algo, joint, net, tgt, batch, dt):
         grads[tname] = gs
     total = torch.sqrt(sum((g ** 2).sum() for g in grads["loss"] if g is not None))
     out["grad_norm"] = total.detach().clone()
+    for k, v in out.items():
+        if not torch.isfinite(v).all():
+            raise SystemExit(f"{algo}: `{k}` is not finite in the reference")
     return {k: v.contiguous() for k, v in out.items()}, decisions
 
 
