@@ -20,6 +20,17 @@
 //!   `agent_qs`, `states`; rnn-agent: `inputs`, `hidden`). It is written atomically, in
 //!   float32 (default) or float64; the numbers are computed in this build's `Real`.
 //!
+//! ```text
+//! ovi grads --learner ALGO --config C.toml --weights W.safetensors --batch B.safetensors \
+//!           --out G.safetensors [--dtype f32|f64]
+//! ```
+//!
+//! differentiates one whole update of a learner instead ([`learner`]): `W` holds the
+//! online and `target.` networks under their checkpoint names, `B` a batch in pymarl's
+//! `EpisodeBatch` layout ([`batch`]); `G` receives every loss term and
+//! `grad.<term>.<parameter>` for the total and for every term alone
+//! (`docs/reference/interop.md` §5).
+//!
 //! Both input files are checked completely before anything is computed: every missing,
 //! unexpected, misshapen or wrongly typed tensor, in either file, is listed in one error
 //! (exit status 2) naming the tensor and the expected and found shapes, and no output
