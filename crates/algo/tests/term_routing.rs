@@ -179,7 +179,7 @@ struct Route<'a> {
     never: &'a [&'a str],
 }
 
-fn check_routes(name: &str, params: &ParamStore, g: &TermGradients, routes: &[Route]) {
+fn check_routes(name: &str, params: &ParamStore, g: &TermGradients, routes: &[Route<'_>]) {
     let reported: Vec<&str> = g.report.terms.iter().map(|(n, _)| *n).collect();
     let routed: Vec<&str> = routes.iter().map(|r| r.term).collect();
     assert_eq!(
