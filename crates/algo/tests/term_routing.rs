@@ -21,15 +21,11 @@
 //! parameter, in either precision.
 
 use ovi_algo::batch::Batch;
-use ovi_algo::config::{
-    Algo, JointKind, LearnerConfig, OviConfig, QplexConfig, QtranConfig, WqmixConfig,
-};
+use ovi_algo::config::{Algo, JointKind, LearnerConfig};
 use ovi_algo::learner::inspect::{term_gradients, TermGradients};
 use ovi_algo::learner::{factored::Factored, ovi::Ovi, qtran::Qtran, wqmix::Wqmix};
 use ovi_algo::learner::{Driver, Learner};
-use ovi_envs::EnvSpec;
 use ovi_nn::{Grads, ParamStore};
-use ovi_tape::{Mat, Real};
 
 mod small_batch;
 use small_batch::{batch, cfg, spec, val};
