@@ -1,7 +1,7 @@
 //! MAVEN's gradients (docs/reference/maven.md §3, checklist 6): where ∇L_MI goes, and every new module's
 //! gradient against finite differences (`ovi_tape::gradcheck`, with respect to inputs and
-//! every parameter through `Bound::from_vars`). Loose in the f32 build; run
-//! `cargo test -p ovi-algo --features f64` for the strict check (1e-6).
+//! every parameter through `Bound::from_vars`): strict (1e-6) in the f64 build, 1e-2 at a
+//! step of 1e-3 in f32 (the bound is justified at [`F32_TOL`]).
 
 mod maven_common;
 
@@ -10,7 +10,9 @@ use ovi_algo::config::{LearnerConfig, ZPolicyKind};
 use ovi_algo::maven::nets::{Discriminator, NoiseAgent};
 use ovi_algo::maven::z::LearnedZ;
 use ovi_nn::{init, Bound, ParamStore};
-use ovi_tape::{gradcheck, GradcheckReport, Mat, Real, Tape, Var};
+use ovi_tape::{
+    gradcheck, gradcheck_with, GradcheckOptions, GradcheckReport, Mat, Real, Tape, Var,
+};
 
 fn with_params(data: Vec<Mat>, store: &ParamStore) -> Vec<Mat> {
     let mut inputs = data;
@@ -22,14 +24,35 @@ fn bound(vars: &[Var], first: usize) -> Bound {
     Bound::from_vars(vars[first..].to_vec())
 }
 
-/// Strict (1e-6) in the f64 build; in f32 the step 1e-2 can cross a ReLU or argmax kink,
-/// so only a gross error (a wrong rule) fails there.
-fn assert_gradients(report: GradcheckReport) {
+/// The gradcheck of these tests: the defaults in the f64 build (ε = 1e-6, strict 1e-6);
+/// in f32 a step of 1e-4 instead of the default 1e-2, see [`F32_TOL`].
+fn check(inputs: &[Mat], f: impl Fn(&mut Tape, &[Var]) -> Var) -> GradcheckReport {
     if cfg!(feature = "f64") {
-        report.assert_passed();
+        gradcheck(inputs, f)
     } else {
-        assert!(report.max_error < 0.3, "{report:?}");
+        let opts = GradcheckOptions {
+            eps: 1e-4,
+            tol: F32_TOL,
+        };
+        gradcheck_with(inputs, opts, f)
     }
+}
+
+/// The f32 bound, 1e-2 (it was 0.3). MAVEN's losses pass through ReLUs, a GRU and the
+/// argmax of double Q: the default f32 step of 1e-2 crosses a ReLU kink in some entries
+/// and then misses by up to 0.14 (the RNN discriminator has a pre-activation within 1e-3
+/// of 0: still 0.12 at ε = 1e-3). That is a finite difference across a kink, not a wrong
+/// rule, so the f32 check steps by ε = 1e-4, where no entry of these inputs crosses one
+/// (the RNN discriminator's worst entry falls to 5e-4). What remains is rounding,
+/// `u·|L|/ε ≈ 6e-8·|L|/1e-4 = 6e-4·|L|`, observed at most 4.7e-3 for these losses
+/// (|L| ≲ 8). A wrong rule misses by a factor or a sign (the negative controls of
+/// `crates/tape/tests/gradcheck_negative.rs`: 0.3 and more). The strict check is the f64
+/// pass (1e-6), which CI runs.
+const F32_TOL: Real = 1e-2;
+
+/// Asserts the report against its tolerance.
+fn assert_gradients(report: GradcheckReport) {
+    report.assert_passed();
 }
 
 fn input(seed: u64, rows: usize, cols: usize) -> Mat {
@@ -132,7 +155,7 @@ fn noise_agent_gradients_match_finite_differences() {
         vec![input(1, rows, 7), input(2, rows, 7), input(3, rows, 3), u],
         &store,
     );
-    assert_gradients(gradcheck(&inputs, |t, v| {
+    assert_gradients(check(&inputs, |t, v| {
         let p = bound(v, 4);
         let head = agent.head_weights(t, &p, v[3]);
         let (q1, h1) = agent.forward(t, &p, v[0], v[2], head);
@@ -165,7 +188,7 @@ fn per_step_discriminator_cross_entropy_gradients_match_finite_differences() {
     let mut store = ParamStore::new();
     let d = Discriminator::new(&mut store, 5, 4, 2, 3, None, &mut init::rng(8));
     let inputs = with_params(vec![input(9, 6, 5)], &store);
-    assert_gradients(gradcheck(&inputs, |t, v| {
+    assert_gradients(check(&inputs, |t, v| {
         let logits = d.logits(t, &bound(v, 1), v[0]);
         let lq = t.log_softmax(logits, None);
         let g = t.gather(lq, &[0, 1, 2, 0, 1, 2]);
@@ -181,7 +204,7 @@ fn rnn_discriminator_gradients_match_finite_differences() {
         vec![input(11, 2, 5), input(12, 2, 5), input(13, 2, 5)],
         &store,
     );
-    assert_gradients(gradcheck(&inputs, |t, v| {
+    assert_gradients(check(&inputs, |t, v| {
         let p = bound(v, 3);
         let hs = d.aggregate(t, &p, &v[..3]);
         d.logits(t, &p, hs[2])
@@ -200,7 +223,7 @@ fn z_policy_loss_gradients_match_finite_differences() {
     let inputs = with_params(vec![input(15, 5, 4)], &lz.params);
     let z = [0, 2, 1, 1, 0];
     let ret = [1.0, -0.5, 2.0, 0.0, 0.3];
-    assert_gradients(gradcheck(&inputs, |t, v| {
+    assert_gradients(check(&inputs, |t, v| {
         lz.loss(t, &bound(v, 1), v[0], &z, &ret)
     }));
 }
@@ -244,7 +267,7 @@ fn whole_maven_loss_gradients_match_finite_differences() {
         let m = maven(&c);
         let mb = h.batch();
         let inputs: Vec<Mat> = m.params().iter().map(|(_, p)| p.value.clone()).collect();
-        let report = gradcheck(&inputs, |t, v| {
+        let report = check(&inputs, |t, v| {
             m.losses(t, &Bound::from_vars(v.to_vec()), &mb).loss
         });
         assert_gradients(report);
