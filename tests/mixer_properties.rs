@@ -45,6 +45,71 @@ fn greedy(utilities: &Mat) -> Vec<usize> {
         .collect()
 }
 
+/// Monotonicity of a mixer at `qs`: every tape derivative `grad` = ∂Q_tot/∂qᵢ ≥ 0, and
+/// raising one agent's utility by 0.5 (through `eval`, the forward) never lowers Q_tot.
+/// The first violation, in words.
+fn monotone_violation(grad: &Mat, eval: impl Fn(&Mat) -> Mat, qs: &Mat) -> Option<String> {
+    if let Some(d) = grad.iter().find(|&&d| d < 0.0) {
+        return Some(format!("negative ∂Q_tot/∂q: {d}"));
+    }
+    let base = eval(qs);
+    for i in 0..qs.ncols() {
+        let mut up = qs.clone();
+        up.column_mut(i).mapv_inplace(|v| v + 0.5);
+        let raised = eval(&up);
+        for r in 0..qs.nrows() {
+            let tol = 1e-5 * (1.0 + base[[r, 0]].abs());
+            if raised[[r, 0]] < base[[r, 0]] - tol {
+                return Some(format!(
+                    "Q_tot fell from {} to {} when q_{i} rose",
+                    base[[r, 0]],
+                    raised[[r, 0]]
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// IGM on one state: `q_tot[k]` is Q_tot of `joints[k]`; the per-agent greedy joint action
+/// of `utilities` must reach the maximum.
+fn igm_violation(utilities: &Mat, joints: &[Vec<usize>], q_tot: &Mat) -> Option<String> {
+    let g = greedy(utilities);
+    let k_greedy = joints.iter().position(|ja| *ja == g).unwrap();
+    let (k_best, best) =
+        q_tot
+            .column(0)
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, Real::NEG_INFINITY), |acc, (k, v)| {
+                if v > acc.1 {
+                    (k, v)
+                } else {
+                    acc
+                }
+            });
+    let tol = 1e-5 * (1.0 + best.abs());
+    (q_tot[[k_greedy, 0]] < best - tol).then(|| {
+        format!(
+            "greedy {g:?} gives {} but {:?} gives {best}",
+            q_tot[[k_greedy, 0]],
+            joints[k_best]
+        )
+    })
+}
+
+/// QPLEX's premises of IGM: every advantage `Q'ᵢ − V'ᵢ ≤ 0` and every λ > 0.
+fn qplex_premise_violation(advantage: &Mat, lambda: &Mat) -> Option<String> {
+    if advantage.iter().any(|&x| x > 0.0) {
+        return Some("an advantage Q'ᵢ − V'ᵢ is positive".into());
+    }
+    lambda
+        .iter()
+        .any(|&x| x <= 0.0)
+        .then(|| "λ ≤ 0".to_string())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
@@ -68,10 +133,7 @@ proptest! {
         let y = mixer.forward(&mut t, &p, q, sv);
         let total = t.sum(y);
         t.backward(total);
-        let g = t.grad(q).unwrap();
-        prop_assert!(g.iter().all(|&d| d >= 0.0), "negative ∂Q_tot/∂q: {g:?}");
-
-        // By finite differences: raising one agent's utility never lowers Q_tot.
+        let g = t.grad(q).unwrap().clone();
         let eval = |qv: &Mat| {
             let mut t = Tape::new();
             t.set_grad_enabled(false);
@@ -80,17 +142,8 @@ proptest! {
             let y = mixer.forward(&mut t, &p, a, b);
             t.value(y).clone()
         };
-        let base = eval(&qs);
-        for i in 0..n {
-            let mut up = qs.clone();
-            up.column_mut(i).mapv_inplace(|v| v + 0.5);
-            let raised = eval(&up);
-            for r in 0..rows {
-                let tol = 1e-5 * (1.0 + base[[r, 0]].abs());
-                prop_assert!(raised[[r, 0]] >= base[[r, 0]] - tol,
-                    "Q_tot fell from {} to {} when q_{i} rose", base[[r, 0]], raised[[r, 0]]);
-            }
-        }
+        let v = monotone_violation(&g, eval, &qs);
+        prop_assert!(v.is_none(), "{}", v.unwrap());
     }
 
     #[test]
@@ -115,14 +168,8 @@ proptest! {
         let p = store.bind(&mut t);
         let (qv, sv) = (t.constant(qs), t.constant(states));
         let y = mixer.forward(&mut t, &p, qv, sv);
-        let q_tot = t.value(y);
-        let g = greedy(&utilities);
-        let k_greedy = joints.iter().position(|ja| *ja == g).unwrap();
-        let (k_best, best) = q_tot.column(0).iter().copied().enumerate()
-            .fold((0, Real::NEG_INFINITY), |acc, (k, v)| if v > acc.1 { (k, v) } else { acc });
-        let tol = 1e-5 * (1.0 + best.abs());
-        prop_assert!(q_tot[[k_greedy, 0]] >= best - tol,
-            "greedy {g:?} gives {} but {:?} gives {best}", q_tot[[k_greedy, 0]], joints[k_best]);
+        let v = igm_violation(&utilities, &joints, t.value(y));
+        prop_assert!(v.is_none(), "{}", v.unwrap());
     }
 
     #[test]
@@ -157,16 +204,10 @@ proptest! {
         let (qv, sv, av, mv) = (t.constant(qs), t.constant(states), t.constant(onehot), t.constant(maxq));
         // The advantages and λ that the forward pass itself computed.
         let parts = mixer.forward_parts(&mut t, &p, qv, sv, av, mv);
-        prop_assert!(t.value(parts.advantage).iter().all(|&x| x <= 0.0),
-            "an advantage Q'ᵢ − V'ᵢ is positive");
-        prop_assert!(t.value(parts.lambda).iter().all(|&x| x > 0.0), "λ ≤ 0");
-        let q_tot = t.value(parts.q_tot);
-        let g = greedy(&utilities);
-        let k_greedy = joints.iter().position(|ja| *ja == g).unwrap();
-        let best = q_tot.iter().copied().fold(Real::NEG_INFINITY, Real::max);
-        let tol = 1e-5 * (1.0 + best.abs());
-        prop_assert!(q_tot[[k_greedy, 0]] >= best - tol,
-            "greedy {g:?} gives {} but the best joint action gives {best}", q_tot[[k_greedy, 0]]);
+        let v = qplex_premise_violation(t.value(parts.advantage), t.value(parts.lambda));
+        prop_assert!(v.is_none(), "{}", v.unwrap());
+        let v = igm_violation(&utilities, &joints, t.value(parts.q_tot));
+        prop_assert!(v.is_none(), "{}", v.unwrap());
     }
 }
 
@@ -241,4 +282,103 @@ fn agent_unroll_equals_stepping_forward_values_and_gradients() {
             .iter()
             .all(|d| d.abs() < 1e-5 * (1.0 + b.iter().fold(0.0 as Real, |m, x| m.max(x.abs())))));
     }
+}
+
+// ------------------------------------------------------------------ tests of the tests
+// Each property check above must fail on a case that breaks its property.
+
+#[test]
+fn the_monotonicity_check_fails_on_a_mixer_that_subtracts_the_utilities() {
+    // Q_tot' = QMIX(q) − 100·Σ qᵢ: decreasing in every qᵢ.
+    let mut rng = init::rng(3);
+    let mut store = ParamStore::new();
+    let mixer = QMixer::new(&mut store, "mixer", QmixConfig::new(3, 4), &mut rng);
+    let qs = random_mat(&mut rng, 5, 3, 3.0);
+    let st = random_mat(&mut rng, 5, 4, 2.0);
+    let broken = |t: &mut Tape, q, s| {
+        let p = store.bind(t);
+        let y = mixer.forward(t, &p, q, s);
+        let sum = t.row_sums(q);
+        let down = t.scale(sum, -100.0);
+        t.add(y, down)
+    };
+    let mut t = Tape::new();
+    let q = t.variable(qs.clone());
+    let sv = t.constant(st.clone());
+    let y = broken(&mut t, q, sv);
+    let total = t.sum(y);
+    t.backward(total);
+    let g = t.grad(q).unwrap().clone();
+    let eval = |qv: &Mat| {
+        let mut t = Tape::new();
+        t.set_grad_enabled(false);
+        let (a, b) = (t.constant(qv.clone()), t.constant(st.clone()));
+        let y = broken(&mut t, a, b);
+        t.value(y).clone()
+    };
+    assert!(monotone_violation(&g, &eval, &qs).is_some());
+    // The finite-difference half alone catches it too (a tape gradient that lied).
+    let zero = Mat::zeros(qs.dim());
+    assert!(monotone_violation(&zero, &eval, &qs).is_some());
+}
+
+#[test]
+fn the_igm_check_fails_on_a_value_that_prefers_the_worst_joint_action() {
+    // Q_tot = −Σ qᵢ: the per-agent greedy joint action is the worst one.
+    let utilities = Mat::from_shape_vec((2, 3), vec![1.0, -0.5, 0.2, 0.3, 2.0, -1.0]).unwrap();
+    let joints = joint_actions(2, 3);
+    let q_tot = Mat::from_shape_fn((joints.len(), 1), |(k, _)| {
+        -(0..2).map(|i| utilities[[i, joints[k][i]]]).sum::<Real>()
+    });
+    assert!(igm_violation(&utilities, &joints, &q_tot).is_some());
+    // And it passes on VDN, Σ qᵢ.
+    let vdn = q_tot.mapv(|v| -v);
+    assert!(igm_violation(&utilities, &joints, &vdn).is_none());
+}
+
+#[test]
+fn the_qplex_premise_check_fails_on_advantages_built_from_a_wrong_maximum() {
+    // Feeding the per-agent *minimum* as max_q_i makes Q'ᵢ − V'ᵢ positive for every
+    // agent not at its minimum: the check must say so (it reads the forward's own
+    // advantages, so a forward computing them wrongly is caught).
+    let (n, a, s) = (2, 3, 4);
+    let mut rng = init::rng(11);
+    let mut store = ParamStore::new();
+    let mixer = QplexMixer::new(&mut store, "mixer", QplexConfig::new(n, a, s), &mut rng);
+    let utilities = random_mat(&mut rng, n, a, 3.0);
+    let joints = joint_actions(n, a);
+    let rows = joints.len();
+    let mut qs = Mat::zeros((rows, n));
+    let mut onehot = Mat::zeros((rows, n * a));
+    for (k, ja) in joints.iter().enumerate() {
+        for i in 0..n {
+            qs[[k, i]] = utilities[[i, ja[i]]];
+            onehot[[k, i * a + ja[i]]] = 1.0;
+        }
+    }
+    let minq = Mat::from_shape_fn((rows, n), |(_, i)| {
+        utilities
+            .row(i)
+            .iter()
+            .copied()
+            .fold(Real::INFINITY, Real::min)
+    });
+    let state = random_mat(&mut rng, 1, s, 2.0);
+    let states = Mat::from_shape_fn((rows, s), |(_, j)| state[[0, j]]);
+    let mut t = Tape::new();
+    t.set_grad_enabled(false);
+    let p = store.bind(&mut t);
+    let (qv, sv, av, mv) = (
+        t.constant(qs),
+        t.constant(states),
+        t.constant(onehot),
+        t.constant(minq),
+    );
+    let parts = mixer.forward_parts(&mut t, &p, qv, sv, av, mv);
+    let v = qplex_premise_violation(t.value(parts.advantage), t.value(parts.lambda));
+    assert!(v.is_some_and(|m| m.contains("advantage")));
+    // A λ ≤ 0 is caught as well.
+    let adv = Mat::from_elem((1, n), -1.0);
+    let lam = Mat::from_shape_vec((1, n), vec![0.5, 0.0]).unwrap();
+    assert!(qplex_premise_violation(&adv, &lam).is_some_and(|m| m.contains('λ')));
 }
