@@ -316,10 +316,10 @@ fn the_monotonicity_check_fails_on_a_mixer_that_subtracts_the_utilities() {
         let y = broken(&mut t, a, b);
         t.value(y).clone()
     };
-    assert!(monotone_violation(&g, &eval, &qs).is_some());
+    assert!(monotone_violation(&g, eval, &qs).is_some());
     // The finite-difference half alone catches it too (a tape gradient that lied).
     let zero = Mat::zeros(qs.dim());
-    assert!(monotone_violation(&zero, &eval, &qs).is_some());
+    assert!(monotone_violation(&zero, eval, &qs).is_some());
 }
 
 #[test]
