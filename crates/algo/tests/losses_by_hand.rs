@@ -746,8 +746,19 @@ impl<'a> Reference<'a> {
     }
 }
 
+/// Agreement of a reported term with the reference. The reference is f64 throughout and
+/// reads the networks' outputs in the build's precision: in the f64 build the two differ
+/// only by summation order, ~1e-15 relative, so 1e-10 is far above rounding and far below
+/// any wrong rule; in f32 the learner's own arithmetic rounds to ~6e-8 per operation over
+/// chains of a few dozen operations, so 1e-5 relative (plus 1e-6 absolute for near-zero
+/// terms such as an inactive `L_nopt`).
 fn close(found: f64, expected: f64) -> bool {
-    (found - expected).abs() <= 1e-4 * expected.abs() + 1e-6
+    let (rel, abs) = if cfg!(feature = "f64") {
+        (1e-10, 1e-12)
+    } else {
+        (1e-5, 1e-6)
+    };
+    (found - expected).abs() <= rel * expected.abs() + abs
 }
 
 fn assert_named(what: &str, found: &[(&'static str, f64)], expected: &[(&'static str, f64)]) {
