@@ -9,8 +9,8 @@
 #                                # PyTorch fixtures and bad-input tests (ovi-cli)
 #   scripts/mutants.sh all       # all of the above, one after the other
 #
-# Extra arguments after the group go to cargo-mutants (e.g. `--file crates/tape/src/ops/unary.rs`
-# to run one file, `--list` to count the mutants without running them).
+# Extra arguments after the group go to cargo-mutants (`--list` counts the mutants without
+# running them; for `tape`, `--file crates/tape/src/ops/unary.rs` replaces the default files).
 #
 # Each group writes target/mutants/<group>/mutants.out/ (outcomes.json, caught.txt,
 # missed.txt, unviable.txt, timeout.txt). Run it niced in the background:
@@ -51,7 +51,10 @@ learner_files=(
 
 case "$group" in
 tape)
-    run tape --package ovi-tape --file 'crates/tape/src/ops/*.rs' "$@" -- --tests
+    # `scripts/mutants.sh tape --file crates/tape/src/ops/unary.rs` runs one file.
+    files=(--file 'crates/tape/src/ops/*.rs')
+    if [[ " $* " == *" --file "* ]]; then files=(); fi
+    run tape --package ovi-tape "${files[@]}" "$@" -- --tests
     ;;
 learner)
     run learner --package ovi-algo "${learner_files[@]}" "$@" -- --tests

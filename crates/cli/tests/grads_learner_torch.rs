@@ -15,7 +15,8 @@
 //! fixtures, so rounding cannot flip one.
 //!
 //! The f64 build computes in float64 and is compared with `expected_f64.safetensors`
-//! (PyTorch in float64 on the same float32-valued inputs) at 1e-10 of the same scale.
+//! (PyTorch in float64 on the same float32-valued inputs) at 1e-12 of the same scale;
+//! observed at most 3.1e-15.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -34,7 +35,7 @@ const CASES: &[(&str, &str)] = &[
 ];
 
 const RTOL_F32: f64 = 1e-5;
-const RTOL_F64: f64 = 1e-10;
+const RTOL_F64: f64 = 1e-12;
 
 fn fixture(case: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
