@@ -105,6 +105,54 @@ fn the_closed_form_fixed_points_are_the_documented_numbers() {
     assert!((a1 - 0.5).abs() < 1e-12 && (a2 - 1.5).abs() < 1e-12);
 }
 
+/// The fixed point of Eq. 4 against a uniform partner, found from its definition rather
+/// than the closed form: the `Q` at which the expected update vanishes,
+/// `Σⱼ wⱼ·(rⱼ − Q) = 0` with `wⱼ = 1` if `rⱼ ≥ Q` else β, by bisection over the payoff row
+/// (the left side falls strictly as `Q` rises).
+fn fixed_point_by_bisection(row: [f64; 3], beta: f64) -> f64 {
+    let drift = |q: f64| -> f64 {
+        row.iter()
+            .map(|&r| if r >= q { r - q } else { beta * (r - q) })
+            .sum()
+    };
+    let (mut lo, mut hi) = (-20.0, 20.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if drift(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn the_closed_form_solves_the_expected_update_equation() {
+    // The closed form of a2/a3 assumes 0 ≤ Q ≤ 6 (the payoff 0 counted at weight β),
+    // which holds for β ≤ 1/2; beyond, the payoff 0 is above Q and the fixed point is
+    // (6 − 12β)/(2 + β) instead (β = 0.7: −0.889, not the closed form's −1).
+    for beta in [0.01, 0.1, 0.3, 0.5] {
+        let (a1, a23) = fixed_point(beta);
+        let b1 = fixed_point_by_bisection([8.0, -12.0, -12.0], beta);
+        let b2 = fixed_point_by_bisection([-12.0, 6.0, 0.0], beta);
+        let b3 = fixed_point_by_bisection([-12.0, 0.0, 6.0], beta);
+        assert!((a1 - b1).abs() < 1e-9, "β = {beta}: a1 {a1} vs {b1}");
+        assert!((a23 - b2).abs() < 1e-9, "β = {beta}: a2 {a23} vs {b2}");
+        assert!((a23 - b3).abs() < 1e-9, "β = {beta}: a3 {a23} vs {b3}");
+    }
+    let beta = 0.7;
+    let b2 = fixed_point_by_bisection([-12.0, 6.0, 0.0], beta);
+    assert!(
+        (b2 - (6.0 - 12.0 * beta) / (2.0 + beta)).abs() < 1e-9,
+        "{b2}"
+    );
+    assert!(
+        (fixed_point(beta).1 - b2).abs() > 0.1,
+        "the closed form's domain ends at 1/2"
+    );
+}
+
 #[test]
 fn instructor_prefers_a1_under_uniform_partner_at_beta_0_1() {
     let (q, q_jt) = train_uniform(0.1, 1);
