@@ -1,6 +1,7 @@
-//! The shape checks of the ops, one condition at a time: each misuse alone must be
-//! refused (cargo-mutants showed that a check whose `||` became `&&` survived while only
-//! the combined misuses were tested; docs/results/mutants.md).
+//! Edge cases of the ops that cargo-mutants found untested (docs/results/mutants.md): each
+//! shape misuse alone must be refused (a check whose `||` became `&&` survived while only
+//! combined misuses were tested), zero-width operands must skip the loops, and a matmul
+//! operand shared by two products must accumulate both VJPs.
 
 use ovi_tape::{Mat, Tape};
 
@@ -32,4 +33,32 @@ fn batched_vec_mat_accepts_consistent_shapes() {
     let (mut t, q, w) = t_with((3, 2), (3, 6));
     let y = t.batched_vec_mat(q, w);
     assert_eq!(t.shape(y), (3, 3));
+}
+
+#[test]
+fn zero_width_operands_give_zero_width_or_zero_results() {
+    // E = 0 and C = 0: the kernels must skip their loops (chunks of width 0 would panic).
+    let (mut t, q, w) = t_with((3, 2), (3, 0));
+    let y = t.batched_vec_mat(q, w);
+    assert_eq!(t.shape(y), (3, 0));
+    let mut t = Tape::new();
+    let x = t.variable(Mat::zeros((4, 0)));
+    let s = t.row_sums(x);
+    assert_eq!(t.value(s), &Mat::zeros((4, 1)));
+}
+
+#[test]
+fn matmul_gradients_accumulate_into_a_shared_operand() {
+    // x feeds two products: its gradient is the sum of both VJPs, not the last one.
+    let x = Mat::from_shape_vec((2, 3), vec![0.3, -0.7, 1.1, 0.5, 0.2, -1.4]).unwrap();
+    let w1 = Mat::from_shape_vec((3, 2), vec![0.4, -0.2, 0.9, 0.1, -0.6, 0.8]).unwrap();
+    let w2 = Mat::from_shape_vec((3, 2), vec![-0.5, 0.7, 0.2, -0.3, 1.0, 0.6]).unwrap();
+    ovi_tape::gradcheck(&[x, w1, w2], |t, v| {
+        let a = t.matmul(v[0], v[1]);
+        let b = t.matmul(v[0], v[2]);
+        let c = t.matmul(v[0], v[1]);
+        let ab = t.add(a, b);
+        t.add(ab, c)
+    })
+    .assert_passed();
 }
