@@ -184,7 +184,7 @@ fn the_weight_is_one_only_where_the_target_strictly_beats_the_reference() {
     let mut tape = Tape::new();
     let p = d.params().bind(&mut tape);
     let central = l.joint().central_agent();
-    let u = Unrolled::new(&mut tape, &p, d.target(), l.agent(), central, &b);
+    let u = Unrolled::new(&mut tape, &p, d.target(), l.agent(), central, false, &b);
     // The reference: every agent's action shifted by one, so no sample takes it.
     let reference: Vec<Vec<usize>> = b
         .actions

@@ -176,6 +176,7 @@ pub(crate) struct ModuleArgs {
     pub inputs: PathBuf,
     pub out: PathBuf,
     pub dtype: Dtype,
+    pub allow_non_finite: bool,
 }
 
 /// Runs `ovi grads`: checks every file, computes, writes `--out`, prints a summary line.
@@ -201,6 +202,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             inputs,
             out: args.out,
             dtype: args.dtype,
+            allow_non_finite: args.allow_non_finite,
         }),
         _ => Err(CliError::input(
             "give --module M --inputs I, or --learner L --config C --batch B",
