@@ -326,7 +326,9 @@ fn bad_file_trailing_bytes() {
     let mut b = raw_file(W_OK, &f32_bytes(&[0.0; 4]));
     b.extend_from_slice(&[0; 4]);
     let p = write(d.path(), "trailing.safetensors", &b);
-    assert!(load_err(&p).contains("not fully covered"));
+    // The size check against the header refuses it before the data are read.
+    let m = load_err(&p);
+    assert!(m.contains("but its header describes"), "{m}");
 }
 
 #[test]
