@@ -83,10 +83,18 @@ fn diverges(preset: &str, lr: &str, checkpoint_interval: &str) -> String {
 
 #[test]
 fn maven_and_qplex_ovi_at_huge_learning_rates_reach_the_error_instead_of_a_panic() {
+    // The learning rates overflow f32 within 300 steps; f64's range needs more.
+    let f64_build = cfg!(feature = "f64");
     for (preset, lr) in [
-        ("matrix-ovi/maven", "1e20"),
-        ("matrix-ovi/maven-hier", "1e38"),
-        ("matrix-ovi/qplex-ovi", "1e38"),
+        ("matrix-ovi/maven", if f64_build { "1e150" } else { "1e20" }),
+        (
+            "matrix-ovi/maven-hier",
+            if f64_build { "1e150" } else { "1e38" },
+        ),
+        (
+            "matrix-ovi/qplex-ovi",
+            if f64_build { "1e150" } else { "1e38" },
+        ),
     ] {
         let e = diverges(preset, lr, "10");
         assert!(e.contains("is intact"), "{e}");
@@ -95,7 +103,12 @@ fn maven_and_qplex_ovi_at_huge_learning_rates_reach_the_error_instead_of_a_panic
 
 #[test]
 fn without_a_checkpoint_the_error_does_not_claim_one() {
-    let e = diverges("matrix-ovi/qplex-ovi", "1e38", "0");
+    let lr = if cfg!(feature = "f64") {
+        "1e150"
+    } else {
+        "1e38"
+    };
+    let e = diverges("matrix-ovi/qplex-ovi", lr, "0");
     assert!(e.contains("no checkpoint had been written yet"), "{e}");
     assert!(!e.contains("intact"), "{e}");
 }
