@@ -52,7 +52,7 @@ impl Unrolled {
     ///
     /// The target agents are unrolled only when `target_agent` is set: learners whose TD
     /// target comes from a joint value (CW/OW-QMIX's `Q*`, OVI's `Q_jt`) never read the
-    /// target agents' utilities, and their unroll was a quarter of such an update.
+    /// target agents' utilities.
     pub fn new(
         tape: &mut Tape,
         p: &Bound,

@@ -121,22 +121,27 @@ impl Tape {
     /// per input and step: a constant read by several networks (the agents' inputs by the
     /// online, target and central agents; the states by every hypernetwork) is scanned once.
     fn sparse_input(&mut self, x: Var, w: Var) -> Option<(Arc<SparseRows>, Option<Var>)> {
-        let vw = &self.nodes[w.index()].value;
-        if !self.sparse_inputs || vw.nrows() < sparse::SPARSE_MIN_OUTPUTS || !sparse::all_finite(vw)
-        {
+        if !self.sparse_inputs || self.nodes[w.index()].value.nrows() < sparse::SPARSE_MIN_OUTPUTS {
             return None;
         }
-        if !(self.grad_enabled && self.nodes[x.index()].requires_grad) {
-            return self.nonzeros(x).map(|rows| (rows, None));
-        }
-        let (data, tail) = match &self.nodes[x.index()].op {
-            Op::Concat(ConcatOp::Cols, parts) if parts.len() == 2 => (parts[0], parts[1]),
-            _ => return None,
+        // The cheap structural tests first: most products (every hidden layer with a
+        // gradient) stop here, before the weight or the input is read.
+        let (data, tail) = if !(self.grad_enabled && self.nodes[x.index()].requires_grad) {
+            (x, None)
+        } else {
+            match &self.nodes[x.index()].op {
+                Op::Concat(ConcatOp::Cols, parts)
+                    if parts.len() == 2 && !self.nodes[parts[0].index()].requires_grad =>
+                {
+                    (parts[0], Some(parts[1]))
+                }
+                _ => return None,
+            }
         };
-        if self.nodes[data.index()].requires_grad {
+        if !sparse::all_finite(&self.nodes[w.index()].value) {
             return None;
         }
-        self.nonzeros(data).map(|rows| (rows, Some(tail)))
+        self.nonzeros(data).map(|rows| (rows, tail))
     }
 
     /// The nonzeros of `x` if it is sparse enough, from this step's cache.
