@@ -106,21 +106,38 @@ impl SparseRows {
     }
 }
 
-/// Whether the product kernel `matrixmultiply` runs on this CPU fuses multiply and add (so
-/// the sparse kernels round the same way).
-fn fused() -> bool {
+/// How the kernels below must round to match the product kernel `matrixmultiply` picks on
+/// this CPU: fused multiply-adds (compiled for AVX2 + FMA where the CPU has them, which
+/// every AVX-512 CPU does) or a separate multiply and add.
+#[derive(Clone, Copy)]
+enum Kernel {
+    /// FMA, in code compiled for AVX2 + FMA.
+    #[cfg(target_arch = "x86_64")]
+    Avx2Fma,
+    /// FMA, in portable code (aarch64's NEON kernels fuse too).
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+    Fused,
+    /// A multiply, then an add.
+    #[cfg_attr(target_arch = "aarch64", allow(dead_code))]
+    Unfused,
+}
+
+fn kernel() -> Kernel {
     #[cfg(target_arch = "x86_64")]
     {
-        std::is_x86_feature_detected!("avx512f")
-            || (std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2"))
+        if std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2") {
+            Kernel::Avx2Fma
+        } else {
+            Kernel::Unfused
+        }
     }
     #[cfg(target_arch = "aarch64")]
     {
-        true
+        Kernel::Fused
     }
     #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     {
-        false
+        Kernel::Unfused
     }
 }
 
@@ -149,33 +166,18 @@ pub(crate) fn forward(
     wt: &mut Vec<Real>,
     acc: &mut Vec<Real>,
 ) {
-    if fused() {
-        dispatch_forward::<true>(x, tail, w, out, accumulate, wt, acc)
-    } else {
-        dispatch_forward::<false>(x, tail, w, out, accumulate, wt, acc)
+    match kernel() {
+        // SAFETY: `kernel()` chose this only where the CPU has AVX2 and FMA.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2Fma => unsafe { forward_avx2(x, tail, w, out, accumulate, wt, acc) },
+        Kernel::Fused => forward_impl::<true>(x, tail, w, out, accumulate, wt, acc),
+        Kernel::Unfused => forward_impl::<false>(x, tail, w, out, accumulate, wt, acc),
     }
-}
-
-fn dispatch_forward<const FUSED: bool>(
-    x: &SparseRows,
-    tail: Option<&Mat>,
-    w: &Mat,
-    out: &mut Mat,
-    accumulate: bool,
-    wt: &mut Vec<Real>,
-    acc: &mut Vec<Real>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if FUSED && std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { forward_avx2::<FUSED>(x, tail, w, out, accumulate, wt, acc) };
-    }
-    forward_impl::<FUSED>(x, tail, w, out, accumulate, wt, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn forward_avx2<const FUSED: bool>(
+unsafe fn forward_avx2(
     x: &SparseRows,
     tail: Option<&Mat>,
     w: &Mat,
@@ -184,7 +186,7 @@ unsafe fn forward_avx2<const FUSED: bool>(
     wt: &mut Vec<Real>,
     acc: &mut Vec<Real>,
 ) {
-    forward_impl::<FUSED>(x, tail, w, out, accumulate, wt, acc)
+    forward_impl::<true>(x, tail, w, out, accumulate, wt, acc)
 }
 
 #[inline(always)]
@@ -245,38 +247,25 @@ fn forward_impl<const FUSED: bool>(
 /// `G: m × n`, into the first `k` columns of `d: n × ld`. `part` is scratch for one
 /// block's `(Gᵀ·X)ᵀ` (`k·n`).
 pub(crate) fn weight_grad(x: &SparseRows, g: &Mat, d: &mut Mat, fresh: bool, part: &mut Vec<Real>) {
-    if fused() {
-        dispatch_weight_grad::<true>(x, g, d, fresh, part)
-    } else {
-        dispatch_weight_grad::<false>(x, g, d, fresh, part)
+    match kernel() {
+        // SAFETY: `kernel()` chose this only where the CPU has AVX2 and FMA.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2Fma => unsafe { weight_grad_avx2(x, g, d, fresh, part) },
+        Kernel::Fused => weight_grad_impl::<true>(x, g, d, fresh, part),
+        Kernel::Unfused => weight_grad_impl::<false>(x, g, d, fresh, part),
     }
-}
-
-fn dispatch_weight_grad<const FUSED: bool>(
-    x: &SparseRows,
-    g: &Mat,
-    d: &mut Mat,
-    fresh: bool,
-    part: &mut Vec<Real>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if FUSED && std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { weight_grad_avx2::<FUSED>(x, g, d, fresh, part) };
-    }
-    weight_grad_impl::<FUSED>(x, g, d, fresh, part)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn weight_grad_avx2<const FUSED: bool>(
+unsafe fn weight_grad_avx2(
     x: &SparseRows,
     g: &Mat,
     d: &mut Mat,
     fresh: bool,
     part: &mut Vec<Real>,
 ) {
-    weight_grad_impl::<FUSED>(x, g, d, fresh, part)
+    weight_grad_impl::<true>(x, g, d, fresh, part)
 }
 
 #[inline(always)]
