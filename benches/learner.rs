@@ -258,8 +258,8 @@ unsafe fn fma_loop_avx2(iters: usize) -> f32 {
     out.iter().sum()
 }
 
-/// The core's f32 FMA peak with the widest vector unit the CPU has (chosen at run time; the
-/// id names it), and `matrixmultiply` on a 1024² square for comparison. docs/07 divides each
+/// The core's f32 FMA peak with each vector unit the CPU has (AVX-512 and/or AVX2, detected
+/// at run time; the id names it), and `matrixmultiply` on a 1024² square for comparison. docs/07 divides each
 /// learner bench's matrix-product flops by this peak.
 fn machine_peak(c: &mut Criterion) {
     let mut g = c.benchmark_group("machine/peak");
