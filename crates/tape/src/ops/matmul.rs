@@ -163,10 +163,22 @@ impl Tape {
         out: &mut Mat,
         accumulate: bool,
     ) {
-        let (mut wt, mut acc) = (Vec::new(), Vec::new());
+        // Scratch from the pool: `Wᵀ` of a 256 × 308 weight is above glibc's mmap threshold.
+        let (n, k) = self.nodes[w.index()].value.dim();
+        let (mut wt, mut acc) = (self.pool.take(k, n), self.pool.take(1, n));
         let vw = &self.nodes[w.index()].value;
         let tail = tail.map(|t| &self.nodes[t.index()].value);
-        sparse::forward(rows, tail, vw, out, accumulate, &mut wt, &mut acc);
+        sparse::forward(
+            rows,
+            tail,
+            vw,
+            out,
+            accumulate,
+            sl_mut(&mut wt),
+            sl_mut(&mut acc),
+        );
+        self.pool.give(wt);
+        self.pool.give(acc);
     }
 
     /// Turns the sparse-input path of [`Tape::linear`] and [`Tape::matmul_t`] on (the
@@ -222,12 +234,17 @@ pub(crate) fn vjp_sparse(s: &SparseLinear, g: &Mat, acc: &mut GradAcc<'_>) {
     let vw = acc.value(s.w);
     let vt = s.tail.map(|t| acc.value(t));
     let ka = vw.ncols() - vt.map_or(0, |t| t.ncols());
-    if let Some((d, fresh)) = acc.grad_fresh(s.w) {
-        sparse::weight_grad(&s.rows, g, d, fresh, &mut Vec::new());
-        if let Some(vt) = vt {
-            let mut dt = d.slice_mut(ndarray::s![.., ka..]);
-            general_mat_mul(1.0, &g.t(), vt, beta(fresh), &mut dt);
+    if acc.wants_grad(s.w) {
+        // One block's partial sums for the sparse part's columns (`ka × n`).
+        let mut part = acc.buffer(ka, vw.nrows());
+        if let Some((d, fresh)) = acc.grad_fresh(s.w) {
+            sparse::weight_grad(&s.rows, g, d, fresh, sl_mut(&mut part));
+            if let Some(vt) = vt {
+                let mut dt = d.slice_mut(ndarray::s![.., ka..]);
+                general_mat_mul(1.0, &g.t(), vt, beta(fresh), &mut dt);
+            }
         }
+        acc.recycle(part);
     }
     if let Some(t) = s.tail {
         if let Some((d, fresh)) = acc.grad_fresh(t) {

@@ -156,15 +156,16 @@ pub(crate) fn all_finite(w: &Mat) -> bool {
 
 /// `out = [X T]·Wᵀ` (or `out += …` when `accumulate`) for `W: n × k`, the sparse `X` and
 /// an optional dense tail `T` of the input's last columns (e.g. `[s, q]`: the state is data,
-/// the utilities are not). `wt` is scratch for `Wᵀ` (`k·n`), `acc` for one output row.
+/// the utilities are not). `wt` is scratch for `Wᵀ` (`k·n` entries), `acc` for one output
+/// row (`n`); their contents are overwritten.
 pub(crate) fn forward(
     x: &SparseRows,
     tail: Option<&Mat>,
     w: &Mat,
     out: &mut Mat,
     accumulate: bool,
-    wt: &mut Vec<Real>,
-    acc: &mut Vec<Real>,
+    wt: &mut [Real],
+    acc: &mut [Real],
 ) {
     match kernel() {
         // SAFETY: `kernel()` chose this only where the CPU has AVX2 and FMA.
@@ -183,8 +184,8 @@ unsafe fn forward_avx2(
     w: &Mat,
     out: &mut Mat,
     accumulate: bool,
-    wt: &mut Vec<Real>,
-    acc: &mut Vec<Real>,
+    wt: &mut [Real],
+    acc: &mut [Real],
 ) {
     forward_impl::<true>(x, tail, w, out, accumulate, wt, acc)
 }
@@ -196,23 +197,20 @@ fn forward_impl<const FUSED: bool>(
     w: &Mat,
     out: &mut Mat,
     accumulate: bool,
-    wt: &mut Vec<Real>,
-    acc: &mut Vec<Real>,
+    wt: &mut [Real],
+    acc: &mut [Real],
 ) {
     let (n, k) = w.dim();
     let ka = x.width;
     let kb = tail.map_or(0, |t| t.ncols());
     debug_assert_eq!(k, ka + kb);
     let tail = tail.map(sl);
-    wt.clear();
-    wt.resize(k * n, 0.0);
+    debug_assert!(wt.len() == k * n && acc.len() == n);
     for (o, row) in sl(w).chunks_exact(k).enumerate() {
         for (j, &v) in row.iter().enumerate() {
             wt[j * n + o] = v;
         }
     }
-    acc.clear();
-    acc.resize(n, 0.0);
     let out = out.as_slice_mut().expect("standard layout");
     for (r, y) in out.chunks_exact_mut(n).enumerate() {
         let (cols, vals) = x.row(r);
@@ -246,7 +244,7 @@ fn forward_impl<const FUSED: bool>(
 /// `d = Gᵀ·X` (`fresh`: `d` holds garbage and is overwritten) or `d += Gᵀ·X`, for
 /// `G: m × n`, into the first `k` columns of `d: n × ld`. `part` is scratch for one
 /// block's `(Gᵀ·X)ᵀ` (`k·n`).
-pub(crate) fn weight_grad(x: &SparseRows, g: &Mat, d: &mut Mat, fresh: bool, part: &mut Vec<Real>) {
+pub(crate) fn weight_grad(x: &SparseRows, g: &Mat, d: &mut Mat, fresh: bool, part: &mut [Real]) {
     match kernel() {
         // SAFETY: `kernel()` chose this only where the CPU has AVX2 and FMA.
         #[cfg(target_arch = "x86_64")]
@@ -258,13 +256,7 @@ pub(crate) fn weight_grad(x: &SparseRows, g: &Mat, d: &mut Mat, fresh: bool, par
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn weight_grad_avx2(
-    x: &SparseRows,
-    g: &Mat,
-    d: &mut Mat,
-    fresh: bool,
-    part: &mut Vec<Real>,
-) {
+unsafe fn weight_grad_avx2(x: &SparseRows, g: &Mat, d: &mut Mat, fresh: bool, part: &mut [Real]) {
     weight_grad_impl::<true>(x, g, d, fresh, part)
 }
 
@@ -274,15 +266,14 @@ fn weight_grad_impl<const FUSED: bool>(
     g: &Mat,
     d: &mut Mat,
     fresh: bool,
-    part: &mut Vec<Real>,
+    part: &mut [Real],
 ) {
     let (m, n) = g.dim();
     let k = x.width;
     let ld = d.ncols();
     debug_assert!(d.nrows() == n && ld >= k);
     debug_assert_eq!(m, x.rows());
-    part.clear();
-    part.resize(k * n, 0.0);
+    debug_assert_eq!(part.len(), k * n);
     let gs = sl(g);
     let d = d.as_slice_mut().expect("standard layout");
     // The dense product's shared dimension is the rows of X: blocks of KC rows.
