@@ -13,8 +13,12 @@
 //! - `…_2threads`: the QMIX and QMIX-OVI updates data-parallel over two threads (the
 //!   batch's episodes split in two, as `ovi train --threads 2` does).
 //! - `machine/peak`: the machine's f32 peak (an FMA loop on AVX-512 and/or AVX2, whichever
-//!   the CPU has, named in the id) and matrixmultiply on a 1024² square, for the
-//!   fraction-of-peak figures of docs/07-performance.md.
+//!   the CPU has, named in the id), matrixmultiply on a 1024² square (`sgemm_1024`) and the
+//!   same product on the stack's dense kernel (`sgemm_1024_stack`, `ovi_tape::dense`), for
+//!   the fraction-of-peak figures of docs/07-performance.md.
+//!
+//! The run starts by naming the dense kernel the products take; `OVI_BENCH_DENSE=mm`
+//! (or `ovi`) chooses it, so that the two can be compared by the same binary.
 //!
 //! Throughput is in rows (samples) for the agent, in updates for learner steps, and in
 //! floating-point operations for `machine/peak`. At the end, a table gives each agent and
@@ -395,6 +399,10 @@ fn machine_peak(c: &mut Criterion) {
     g.bench_function("sgemm_1024", |b| {
         b.iter(|| ndarray::linalg::general_mat_mul(1.0, &x, &y, 0.0, &mut z));
     });
+    // The same product on the kernel the stack's products take (`ovi_tape::dense`).
+    g.bench_function("sgemm_1024_stack", |b| {
+        b.iter(|| ovi_tape::flops::gemm(1.0, &x, &y, 0.0, &mut z));
+    });
     g.finish();
 }
 
@@ -402,6 +410,10 @@ criterion_group!(benches, agent_bptt, learner_steps, machine_peak);
 
 // `criterion_main!`, followed by the fraction-of-peak table.
 fn main() {
+    if let Ok(k) = std::env::var("OVI_BENCH_DENSE") {
+        ovi_tape::dense::set_kernel_by_name(&k).expect("OVI_BENCH_DENSE");
+    }
+    eprintln!("dense products: {}", ovi_tape::dense::kernel().name());
     let since = std::time::SystemTime::now();
     benches();
     Criterion::default().configure_from_args().final_summary();

@@ -5,7 +5,7 @@
 //! one tape, binds the parameters (a copy into the tape, included in the time), and runs
 //! the forward (in no-grad mode for `forward`) and, for `forward_backward`, the backward.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use ndarray::Array2;
 use ovi_mixers::{QMixer, QmixConfig, QplexConfig, QplexMixer};
 use ovi_nn::{init, ParamStore};
@@ -99,4 +99,12 @@ fn qplex(c: &mut Criterion) {
 }
 
 criterion_group!(benches, qmix, qplex);
-criterion_main!(benches);
+// `criterion_main!`, after naming the dense kernel (`OVI_BENCH_DENSE=mm` or `ovi` chooses it).
+fn main() {
+    if let Ok(k) = std::env::var("OVI_BENCH_DENSE") {
+        ovi_tape::dense::set_kernel_by_name(&k).expect("OVI_BENCH_DENSE");
+    }
+    eprintln!("dense products: {}", ovi_tape::dense::kernel().name());
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

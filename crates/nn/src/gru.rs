@@ -12,7 +12,8 @@
 use crate::init::{uniform, NnRng};
 use crate::store::{Bound, ParamId, ParamStore};
 use ndarray::ArrayView2;
-use ovi_tape::flops::gemm;
+use crate::linear::bias_row;
+use ovi_tape::flops::gemm_bias;
 use ovi_tape::{Mat, Real, Tape, Var};
 
 /// A gated recurrent unit cell.
@@ -82,10 +83,9 @@ impl GruCell {
         let (b, hd) = (x.nrows(), self.hidden);
         let mut gi = Mat::zeros((b, 3 * hd));
         let mut gh = Mat::zeros((b, 3 * hd));
-        gi.assign(&s.value(self.bias_ih).row(0));
-        gh.assign(&s.value(self.bias_hh).row(0));
-        gemm(1.0, &x, &s.value(self.weight_ih).t(), 1.0, &mut gi);
-        gemm(1.0, &h, &s.value(self.weight_hh).t(), 1.0, &mut gh);
+        let (b_ih, b_hh) = (bias_row(s, self.bias_ih), bias_row(s, self.bias_hh));
+        gemm_bias(&x, &s.value(self.weight_ih).t(), Some(b_ih), &mut gi);
+        gemm_bias(&h, &s.value(self.weight_hh).t(), Some(b_hh), &mut gh);
         let mut out = Mat::zeros((b, hd));
         for i in 0..b {
             for j in 0..hd {

@@ -3,7 +3,7 @@
 use crate::init::{uniform, NnRng};
 use crate::store::{Bound, ParamId, ParamStore};
 use ndarray::ArrayView2;
-use ovi_tape::flops::gemm;
+use ovi_tape::flops::gemm_bias;
 use ovi_tape::{Mat, Real, Tape, Var};
 
 /// An affine layer with weight `[out, in]` and optional bias `[out]`, named
@@ -77,13 +77,14 @@ impl Linear {
             x.dim(),
             out.dim()
         );
-        let beta = match self.bias {
-            Some(b) => {
-                out.assign(&s.value(b).row(0));
-                1.0
-            }
-            None => 0.0,
-        };
-        gemm(1.0, &x, &s.value(self.weight).t(), beta, out);
+        let bias = self.bias.map(|b| bias_row(s, b));
+        gemm_bias(&x, &s.value(self.weight).t(), bias, out);
     }
+}
+
+/// A bias parameter's values as one row (parameters are stored contiguously).
+pub(crate) fn bias_row(s: &ParamStore, b: ParamId) -> &[Real] {
+    s.value(b)
+        .as_slice()
+        .expect("ovi-nn: a bias parameter is one contiguous row")
 }

@@ -42,6 +42,9 @@
 
 mod backward;
 mod custom;
+pub mod dense;
+#[cfg(target_arch = "x86_64")]
+mod dense_avx2;
 pub mod fastmath;
 pub mod flops;
 mod gradcheck;

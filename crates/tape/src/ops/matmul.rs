@@ -1,13 +1,13 @@
-//! Matrix products, the only ops whose cost grows faster than their data. All three run on
-//! `matrixmultiply`'s kernels through `ndarray::linalg::general_mat_mul` (via
-//! [`crate::flops::gemm`], which counts their flops), and every VJP
-//! accumulates straight into the gradient buffer (`β = 1`), with no temporary.
+//! Matrix products, the only ops whose cost grows faster than their data. All three go
+//! through [`crate::flops::gemm`] (which counts their flops and picks the kernel,
+//! `crate::dense`); `linear`'s bias goes in with [`crate::flops::gemm_bias`], and every
+//! VJP accumulates straight into the gradient buffer (`β = 1`), with no temporary.
 
 use super::sparse::{self, SparseLinear, SparseRows};
 use super::ConcatOp;
 use super::{sl, sl_mut, Op};
 use crate::custom::GradAcc;
-use crate::flops::gemm;
+use crate::flops::{gemm, gemm_bias};
 use crate::{Mat, Tape, Var};
 use std::sync::Arc;
 
@@ -89,16 +89,16 @@ impl Tape {
                 );
             }
         }
-        // Without a bias, β = 0 makes the product overwrite the buffer; with one, the bias
-        // rows are written first and the product added (β = 1).
+        // The output is `X·Wᵀ` plus the bias in every row: the sparse kernels add into bias
+        // rows written first; the dense product adds the bias as it stores (`gemm_bias`).
         let mut out = self.pool.take(m, n);
-        if let Some(b) = b {
-            let bias = sl(&self.nodes[b.index()].value);
-            for row in sl_mut(&mut out).chunks_exact_mut(n) {
-                row.copy_from_slice(bias);
-            }
-        }
         if let Some((rows, tail)) = self.sparse_input(x, w) {
+            if let Some(b) = b {
+                let bias = sl(&self.nodes[b.index()].value);
+                for row in sl_mut(&mut out).chunks_exact_mut(n) {
+                    row.copy_from_slice(bias);
+                }
+            }
             self.sparse_product(&rows, tail, w, &mut out, b.is_some());
             let op = SparseLinear {
                 rows,
@@ -109,9 +109,9 @@ impl Tape {
             };
             return self.push(out, Op::SparseLinear(Box::new(op)), "linear_sparse");
         }
-        let beta = if b.is_some() { 1.0 } else { 0.0 };
         let (vx, vw) = (&self.nodes[x.index()].value, &self.nodes[w.index()].value);
-        gemm(1.0, vx, &vw.t(), beta, &mut out);
+        let bias = b.map(|b| sl(&self.nodes[b.index()].value));
+        gemm_bias(vx, &vw.t(), bias, &mut out);
         self.push(out, Op::Linear(x, w, b), "linear")
     }
 
