@@ -10,9 +10,9 @@
 //! biases `[3H]`. Note that `b_hn` sits *inside* the reset gate's product.
 
 use crate::init::{uniform, NnRng};
+use crate::linear::bias_row;
 use crate::store::{Bound, ParamId, ParamStore};
 use ndarray::ArrayView2;
-use crate::linear::bias_row;
 use ovi_tape::flops::gemm_bias;
 use ovi_tape::{Mat, Real, Tape, Var};
 
