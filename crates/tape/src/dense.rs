@@ -56,10 +56,7 @@ fn detect() -> DenseKernel {
     {
         // matrixmultiply's AVX-512 kernel stays where it runs (we have not measured ours
         // against it); ours needs FMA to round as matrixmultiply's FMA kernel does.
-        if std::is_x86_feature_detected!("avx2")
-            && std::is_x86_feature_detected!("fma")
-            && !std::is_x86_feature_detected!("avx512f")
-        {
+        if avx2_fma() && !std::is_x86_feature_detected!("avx512f") {
             return DenseKernel::Avx2Fma6x16;
         }
     }
@@ -162,15 +159,15 @@ pub fn own_kernel_bias(
     );
     let (sa, sb) = (a.strides(), b.strides());
     let (rsc, csc) = (c.strides()[0], c.strides()[1]);
-    avx2_fma()
-        && run_own(
-            (m, k, n),
-            (a.as_ptr(), sa[0], sa[1]),
-            (b.as_ptr(), sb[0], sb[1]),
-            accumulate,
-            bias.map(<[Real]>::as_ptr),
-            (c.as_mut_ptr(), rsc, csc),
-        )
+    // `run_own` checks the CPU.
+    run_own(
+        (m, k, n),
+        (a.as_ptr(), sa[0], sa[1]),
+        (b.as_ptr(), sb[0], sb[1]),
+        accumulate,
+        bias.map(<[Real]>::as_ptr),
+        (c.as_mut_ptr(), rsc, csc),
+    )
 }
 
 /// [`own_kernel_bias`] for [`crate::flops`], where [`kernel`] chose it; `a`, `b`, `c`
