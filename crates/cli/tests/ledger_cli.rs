@@ -80,6 +80,9 @@ fn reproduce_with_a_ledger_runs_only_what_is_missing_and_draws_from_the_ledger()
         assert_eq!(files, ["config.toml", "metrics.jsonl", "run.json"], "{e}");
     }
     assert!(!exp.join("qmix/seed1").exists());
+    // Two vdn seeds and one qmix seed: the title gives the range, not the most.
+    let svg = std::fs::read_to_string(exp.join("figure.svg")).unwrap();
+    assert!(svg.contains("1–2 seeds"), "{svg}");
 
     let mut status = vec![
         "ledger",

@@ -9,15 +9,47 @@ use std::path::{Path, PathBuf};
 /// The figure's file name in a results directory.
 pub const FIGURE: &str = "figure.svg";
 
-/// Every group's mean ± standard error curve, labelled `label(group)`.
+/// How many seeds the figure's groups hold: `"3 seeds"` when every group has the same
+/// number, else `"1–3 seeds"`, and whether they differ. Where they differ each legend
+/// entry names its own count (`qmix-ovi (1 seed)`), so a curve from fewer seeds is not
+/// read under a title that counts the most any algorithm has.
+fn seed_counts(results: &Results) -> (String, bool) {
+    let counts: Vec<usize> = results
+        .groups
+        .iter()
+        .map(|g| g.runs.len())
+        .filter(|&n| n > 0)
+        .collect();
+    let lo = counts.iter().copied().min().unwrap_or(0);
+    let hi = counts.iter().copied().max().unwrap_or(0);
+    let plural = if hi == 1 { "" } else { "s" };
+    if lo == hi {
+        (format!("{hi} seed{plural}"), false)
+    } else {
+        (format!("{lo}–{hi} seeds"), true)
+    }
+}
+
+/// A legend label with the group's seed count, when the figure's groups differ in it.
+fn with_count(label: String, runs: usize, differ: bool) -> String {
+    if differ {
+        format!("{label} ({runs} seed{})", if runs == 1 { "" } else { "s" })
+    } else {
+        label
+    }
+}
+
+/// Every group's mean ± standard error curve, labelled `label(group)` (with its seed
+/// count when `differ`).
 fn series_of<'a>(
     groups: impl Iterator<Item = &'a ovi_algo::experiment::GroupResult>,
     label: impl Fn(&str) -> String,
+    differ: bool,
 ) -> Vec<Series> {
     groups
         .filter(|g| !g.runs.is_empty())
         .map(|g| Series {
-            label: label(&g.name),
+            label: with_count(label(&g.name), g.runs.len(), differ),
             points: g
                 .curve()
                 .iter()
@@ -30,13 +62,7 @@ fn series_of<'a>(
 /// Draws the experiment's figure into `dir`; returns its path.
 pub fn draw(exp: &Experiment, results: &Results, dir: &Path) -> Result<PathBuf, String> {
     let path = dir.join(FIGURE);
-    let seeds = results
-        .groups
-        .iter()
-        .map(|g| g.runs.len())
-        .max()
-        .unwrap_or(0);
-    let seeds = format!("{seeds} seed{}", if seeds == 1 { "" } else { "s" });
+    let (seeds, differ) = seed_counts(results);
     // Rates share one scale across panels and figures.
     let rate = exp.metric.key.contains("won");
     let steps = Axes {
@@ -47,7 +73,7 @@ pub fn draw(exp: &Experiment, results: &Results, dir: &Path) -> Result<PathBuf, 
     };
     match exp.figure {
         Figure::Curves => {
-            let s = series_of(results.groups.iter(), str::to_string);
+            let s = series_of(results.groups.iter(), str::to_string, differ);
             let title = format!("{}: {} (mean ± s.e., {seeds})", exp.title, exp.metric.label);
             curves(&path, &title, steps, &s)?;
         }
@@ -68,7 +94,7 @@ pub fn draw(exp: &Experiment, results: &Results, dir: &Path) -> Result<PathBuf, 
                         .filter(|g| map_of(&g.name).unwrap_or("") == *m);
                     (
                         format!("map {m}"),
-                        series_of(of_map, |g| algorithm_of(g).to_string()),
+                        series_of(of_map, |g| algorithm_of(g).to_string(), differ),
                     )
                 })
                 .collect();
@@ -145,4 +171,63 @@ pub fn draw(exp: &Experiment, results: &Results, dir: &Path) -> Result<PathBuf, 
         }
     }
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ovi_algo::experiment::{GroupResult, RunResult};
+
+    fn group(name: &str, seeds: u64) -> GroupResult {
+        GroupResult {
+            name: name.into(),
+            runs: (0..seeds)
+                .map(|seed| RunResult {
+                    seed,
+                    dir: PathBuf::new(),
+                    final_value: 1.0,
+                    curve: vec![(0.0, 0.0), (10.0, 1.0)],
+                })
+                .collect(),
+            planned: 3,
+        }
+    }
+
+    fn results(groups: Vec<GroupResult>) -> Results {
+        Results {
+            metric: "test_return_mean".into(),
+            groups,
+            unfinished: vec![],
+            duplicates: vec![],
+            failures: vec![],
+        }
+    }
+
+    #[test]
+    fn unequal_seed_counts_are_named_per_algorithm() {
+        let r = results(vec![
+            group("qmix", 3),
+            group("qmix-ovi", 1),
+            group("vdn", 0),
+        ]);
+        assert_eq!(seed_counts(&r), ("1–3 seeds".to_string(), true));
+        let s = series_of(r.groups.iter(), str::to_string, true);
+        let labels: Vec<&str> = s.iter().map(|s| s.label.as_str()).collect();
+        assert_eq!(labels, ["qmix (3 seeds)", "qmix-ovi (1 seed)"]);
+        // The note does not change an algorithm's colour.
+        assert_eq!(
+            super::super::colours(&labels),
+            super::super::colours(&["qmix", "qmix-ovi"])
+        );
+    }
+
+    #[test]
+    fn equal_seed_counts_keep_plain_labels() {
+        let r = results(vec![group("qmix", 2), group("qmix-ovi", 2)]);
+        assert_eq!(seed_counts(&r), ("2 seeds".to_string(), false));
+        let r = results(vec![group("qmix", 1)]);
+        assert_eq!(seed_counts(&r), ("1 seed".to_string(), false));
+        let s = series_of(r.groups.iter(), str::to_string, false);
+        assert_eq!(s[0].label, "qmix");
+    }
 }

@@ -42,9 +42,13 @@ pub(crate) fn err(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> String + '_
 }
 
 /// The colour of every label: its algorithm's when the algorithms are all different,
-/// else one colour per label in order.
+/// else one colour per label in order. A parenthesised note after the name
+/// (`qmix-ovi (1 seed)`) does not change the colour.
 pub fn colours(labels: &[&str]) -> Vec<RGBColor> {
-    let algos: Vec<&str> = labels.iter().map(|l| algorithm_of(l)).collect();
+    let algos: Vec<&str> = labels
+        .iter()
+        .map(|l| algorithm_of(l.split(" (").next().unwrap_or(l)))
+        .collect();
     let distinct = algos
         .iter()
         .enumerate()
