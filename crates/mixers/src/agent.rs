@@ -109,8 +109,13 @@ impl RnnAgent {
             let gh = t.linear(h, p.var(self.rnn.weight_hh), Some(p.var(self.rnn.bias_hh)));
             // Step k's rows of the input products, read in place.
             h = ovi_nn::gru_gates_at(t, gi_all, k * rows, gh, h);
+            // The gates saved what their backward rule needs (`gh_n` among it): the
+            // recurrent products' values go back to the pool, their gradients still flow.
+            t.release_value(gh);
             hs.push(h);
         }
+        // Likewise the input products of every step, read only by the gates.
+        t.release_value(gi_all);
         let h_all = t.concat_rows(&hs);
         let q_all = self.fc2.forward(t, p, h_all);
         let qs = (0..steps)

@@ -74,7 +74,11 @@ impl GruCell {
         let gh = t.linear(h, p.var(self.weight_hh), Some(p.var(self.bias_hh)));
         // The gate arithmetic is one fused op (`crate::gru_gates`): one pass forward and
         // one backward instead of a dozen elementwise nodes.
-        crate::gru_gates(t, gi, gh, h)
+        let h2 = crate::gru_gates(t, gi, gh, h);
+        // The gates' backward rule reads neither affine map: free their values.
+        t.release_value(gi);
+        t.release_value(gh);
+        h2
     }
 
     /// One step without a tape (acting): returns `h'`.

@@ -19,7 +19,9 @@ use ovi_tape::{CustomOp, GradAcc, Mat, Real, Recycler, Tape, Var};
 /// VJP (with `G = ∂L/∂h'`): `∂L/∂h = G ⊙ z`; `dn = G ⊙ (1 − z)`, `dz = G ⊙ (h − n)`;
 /// `da_n = dn ⊙ (1 − n²)` gives `∂L/∂gi_n = da_n`, `∂L/∂gh_n = da_n ⊙ r`,
 /// `dr = da_n ⊙ gh_n`; then `∂L/∂gi_z = ∂L/∂gh_z = dz ⊙ z(1 − z)` and
-/// `∂L/∂gi_r = ∂L/∂gh_r = dr ⊙ r(1 − r)`. Saved: the gates r, z, n (`B × 3H`).
+/// `∂L/∂gi_r = ∂L/∂gh_r = dr ⊙ r(1 − r)`. Saved: the gates r, z, n (`B × 3H`) and
+/// `gh_n` (`B × H`). The backward rule reads neither `gi` nor `gh`, so an unroll may free
+/// them once the gates are recorded ([`ovi_tape::Tape::release_value`]); it reads `h`.
 #[must_use = "ops return a new node"]
 pub fn gru_gates(t: &mut Tape, gi: Var, gh: Var, h: Var) -> Var {
     gru_gates_at(t, gi, 0, gh, h)
@@ -43,19 +45,35 @@ pub fn gru_gates_at(t: &mut Tape, gi_all: Var, row0: usize, gh: Var, h: Var) -> 
     let gi = gi_all;
     let mut out = t.buffer(b, hd);
     let mut gates = t.buffer(b, 3 * hd);
+    // `gh_n` is kept only where a gradient will flow through this node.
+    let tracked = t.tracks(gi) || t.tracks(gh) || t.tracks(h);
+    let mut gh_n = if tracked {
+        t.buffer(b, hd)
+    } else {
+        Mat::zeros((0, 0))
+    };
     {
         let gis = &data(t.value(gi))[row0 * 3 * hd..(row0 + b) * 3 * hd];
         let (ghs, hs) = (data(t.value(gh)), data(t.value(h)));
         let (o, gt) = (data_mut(&mut out), data_mut(&mut gates));
         forward_rows(gis, ghs, hs, gt, o, hd);
+        if tracked {
+            for (d, row) in data_mut(&mut gh_n)
+                .chunks_exact_mut(hd.max(1))
+                .zip(ghs.chunks_exact(3 * hd.max(1)))
+            {
+                d.copy_from_slice(&row[2 * hd..]);
+            }
+        }
     }
-    // With no gradient to compute, the tape releases the gates at once.
+    // With no gradient to compute, the tape releases the saved state at once.
     t.custom(
         out,
         GruGates {
             parents: [gi, gh, h],
             row0,
             gates,
+            gh_n,
         },
     )
 }
@@ -69,6 +87,8 @@ struct GruGates {
     row0: usize,
     /// The gates r, z, n after their nonlinearities, `B × 3H`.
     gates: Mat,
+    /// The n block of `gh` (`W_hn h + b_hn`), `B × H`: the reset gate's gradient reads it.
+    gh_n: Mat,
 }
 
 impl CustomOp for GruGates {
@@ -86,11 +106,10 @@ impl CustomOp for GruGates {
         let (b, hd) = g.dim();
         let (gs, gt) = (data(g), data(&self.gates));
         let hs = data(acc.value(h));
-        let ghs = data(acc.value(gh));
         // Pre-activation gradients `[da_r, da_z, da_n]` per row, shared by gi and gh
         // (except the n block of gh, which carries the factor r). Every entry is written.
         let mut da = acc.buffer(b, 3 * hd);
-        backward_rows(data_mut(&mut da), gs, gt, hs, ghs, hd);
+        backward_rows(data_mut(&mut da), gs, gt, hs, data(&self.gh_n), hd);
         let das = data(&da);
         if let Some(d) = acc.grad(gi) {
             let rows = self.row0 * 3 * hd..(self.row0 + b) * 3 * hd;
@@ -129,6 +148,7 @@ impl CustomOp for GruGates {
 
     fn release(&mut self, pool: &mut Recycler<'_>) {
         pool.give(std::mem::take(&mut self.gates));
+        pool.give(std::mem::take(&mut self.gh_n));
     }
 }
 

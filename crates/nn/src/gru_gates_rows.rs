@@ -55,11 +55,11 @@ with_avx2_copy!(
 with_avx2_copy!(
     /// The pre-activation gradients `[da_r, da_z, da_n]` of every row into `da` (`B × 3H`,
     /// every entry written), from `G = ∂L/∂h'` (`gs`, `B × H`), the saved gates `gt`, the
-    /// previous state `hs` and `ghs` (for `gh_n`).
+    /// previous state `hs` and the n block of `gh` (`ghn`, `B × H`).
     backward_rows,
     backward_rows_avx2,
     backward_rows_plain,
-    (da: &mut [Real], gs: &[Real], gt: &[Real], hs: &[Real], ghs: &[Real], hd: usize)
+    (da: &mut [Real], gs: &[Real], gt: &[Real], hs: &[Real], ghn: &[Real], hd: usize)
 );
 
 /// The forward rows as written (the reference of the AVX2 copy).
@@ -121,7 +121,7 @@ pub(crate) fn backward_rows_plain(
     gs: &[Real],
     gt: &[Real],
     hs: &[Real],
-    ghs: &[Real],
+    ghn: &[Real],
     hd: usize,
 ) {
     for ((((drow, grow), gtrow), hrow), ghrow) in da
@@ -129,13 +129,13 @@ pub(crate) fn backward_rows_plain(
         .zip(gs.chunks_exact(hd))
         .zip(gt.chunks_exact(3 * hd))
         .zip(hs.chunks_exact(hd))
-        .zip(ghs.chunks_exact(3 * hd))
+        .zip(ghn.chunks_exact(hd))
     {
         let (dr_out, d2) = drow.split_at_mut(hd);
         let (dz_out, dn_out) = d2.split_at_mut(hd);
         let (dr_out, dz_out, dn_out) = (&mut dr_out[..hd], &mut dz_out[..hd], &mut dn_out[..hd]);
         let (r, z, n) = (&gtrow[..hd], &gtrow[hd..2 * hd], &gtrow[2 * hd..3 * hd]);
-        let (grow, hrow, ghn) = (&grow[..hd], &hrow[..hd], &ghrow[2 * hd..3 * hd]);
+        let (grow, hrow, ghn) = (&grow[..hd], &hrow[..hd], &ghrow[..hd]);
         for j in 0..hd {
             let gv = grow[j];
             let dn = gv * (1.0 - z[j]);
@@ -187,8 +187,13 @@ mod tests {
             assert_eq!(bits(&o1), bits(&o2), "h', {b}×{hd}");
             let g = inputs(b * hd, 4);
             let (mut d1, mut d2) = (vec![0.0; b * 3 * hd], vec![0.0; b * 3 * hd]);
-            backward_rows(&mut d1, &g, &gt1, &hs, &ghs, hd);
-            backward_rows_plain(&mut d2, &g, &gt1, &hs, &ghs, hd);
+            let ghn: Vec<Real> = ghs
+                .chunks_exact(3 * hd)
+                .flat_map(|row| &row[2 * hd..])
+                .copied()
+                .collect();
+            backward_rows(&mut d1, &g, &gt1, &hs, &ghn, hd);
+            backward_rows_plain(&mut d2, &g, &gt1, &hs, &ghn, hd);
             assert_eq!(bits(&d1), bits(&d2), "gradients, {b}×{hd}");
         }
         eprintln!("AVX2 copies ran: {}", avx2());

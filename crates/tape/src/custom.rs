@@ -100,8 +100,24 @@ impl<'a> GradAcc<'a> {
 
     /// The forward value of an input node (standard layout). The reference outlives the
     /// borrow of `self`, so it can be held while writing into a gradient.
+    ///
+    /// # Panics
+    /// If `v`'s value was freed by [`crate::Tape::release_value`].
     pub fn value(&self, v: Var) -> &'a Mat {
-        &self.node(v).value
+        let n = self.node(v);
+        if n.released.is_some() {
+            panic!(
+                "ovi-tape: a backward rule read the value of node #{}, which was freed by release_value",
+                v.index()
+            );
+        }
+        &n.value
+    }
+
+    /// The shape of an input node (also of one whose value was freed by
+    /// [`crate::Tape::release_value`]: rules that need only the shape use this).
+    pub fn dim(&self, v: Var) -> (usize, usize) {
+        self.node(v).grad_dim()
     }
 
     /// Whether a gradient is wanted for `v`.
@@ -118,7 +134,7 @@ impl<'a> GradAcc<'a> {
         }
         let g = &mut self.grads[v.index()];
         if g.is_none() {
-            let (r, c) = n.value.dim();
+            let (r, c) = n.grad_dim();
             *g = Some(self.pool.zeros(r, c));
         }
         g.as_mut()
@@ -135,7 +151,7 @@ impl<'a> GradAcc<'a> {
         let g = &mut self.grads[v.index()];
         let fresh = g.is_none();
         if fresh {
-            let (r, c) = n.value.dim();
+            let (r, c) = n.grad_dim();
             *g = Some(self.pool.take(r, c));
         }
         g.as_mut().map(|m| (m, fresh))

@@ -36,6 +36,16 @@ pub(crate) struct Node {
     pub(crate) retain: bool,
     /// An optional human name (parameter names, `q_tot`, ...).
     pub(crate) name: Option<Arc<str>>,
+    /// Set by [`Tape::release_value`]: the value's shape, kept for the gradient buffer
+    /// after the value itself went back to the pool.
+    pub(crate) released: Option<(usize, usize)>,
+}
+
+impl Node {
+    /// The shape of this node's gradient: its value's, or the released value's.
+    pub(crate) fn grad_dim(&self) -> (usize, usize) {
+        self.released.unwrap_or_else(|| self.value.dim())
+    }
 }
 
 /// A reverse-mode autodiff tape over 2-D matrices.
@@ -158,6 +168,40 @@ impl Tape {
         }
     }
 
+    /// Frees the value of `v`, which may require a gradient, keeping the node: its
+    /// gradient still flows (shaped like the freed value) and its op's backward rule still
+    /// runs. For values that no backward rule reads: the output of a product, a slice or a
+    /// concatenation, whose consumers have all been recorded and read only its gradient.
+    /// The GRU's stacked input products `x·W_ihᵀ` of an unroll are the example
+    /// (`ovi_mixers::RnnAgent::unroll`): the gates read them once forward, and their
+    /// backward rule needs only the gates it saved.
+    ///
+    /// Misuse fails loudly, never silently: a backward rule that reads a released value
+    /// panics naming the node, and a later forward op sees an empty `0 × 0` value (kind
+    /// `released`) and fails its shape check, as after [`Tape::release_since`].
+    ///
+    /// # Panics
+    /// If `v`'s own backward rule reads its output (elementwise, softmax and custom ops):
+    /// releasing it would break the gradient.
+    pub fn release_value(&mut self, v: Var) {
+        let node = &self.nodes[v.index()];
+        if node.released.is_some() || node.value.is_empty() {
+            return;
+        }
+        if !node.op.backward_ignores_output() {
+            panic!(
+                "ovi-tape: release_value of {}: the backward rule of `{}` reads its output",
+                self.describe(v),
+                node.kind
+            );
+        }
+        let node = &mut self.nodes[v.index()];
+        node.released = Some(node.value.dim());
+        node.kind = "released";
+        let value = std::mem::replace(&mut node.value, Mat::zeros((0, 0)));
+        self.pool.give(value);
+    }
+
     /// Turns anomaly mode on or off: when on, the first non-finite value produced by an op,
     /// or non-finite gradient produced by a backward rule, panics naming the op and node.
     pub fn set_anomaly_mode(&mut self, on: bool) {
@@ -212,6 +256,7 @@ impl Tape {
             requires_grad,
             retain: requires_grad,
             name: None,
+            released: None,
         });
         self.grads.push(None);
         Var((self.nodes.len() - 1) as u32)
@@ -247,6 +292,7 @@ impl Tape {
             requires_grad,
             retain: false,
             name: None,
+            released: None,
         });
         self.grads.push(None);
         Var((self.nodes.len() - 1) as u32)

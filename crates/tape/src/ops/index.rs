@@ -196,7 +196,7 @@ impl Tape {
 /// The VJPs of the one-input ops in this file (formulas on the forward methods).
 pub(crate) fn vjp(op: &IndexOp, x: Var, g: &Mat, acc: &mut GradAcc<'_>) {
     let gs = sl(g);
-    let c = acc.value(x).ncols();
+    let c = acc.dim(x).1;
     let Some(d) = acc.grad(x) else { return };
     let d = sl_mut(d);
     match op {
@@ -246,7 +246,7 @@ pub(crate) fn vjp_concat(op: ConcatOp, xs: &[Var], g: &Mat, acc: &mut GradAcc<'_
             let c = g.ncols();
             let mut off = 0;
             for &x in xs {
-                let cx = acc.value(x).ncols();
+                let cx = acc.dim(x).1;
                 if let Some(d) = acc.grad(x) {
                     if cx > 0 {
                         for (i, drow) in sl_mut(d).chunks_exact_mut(cx).enumerate() {
@@ -262,7 +262,8 @@ pub(crate) fn vjp_concat(op: ConcatOp, xs: &[Var], g: &Mat, acc: &mut GradAcc<'_
         ConcatOp::Rows => {
             let mut off = 0;
             for &x in xs {
-                let len = acc.value(x).len();
+                let (r, c) = acc.dim(x);
+                let len = r * c;
                 if let Some(d) = acc.grad(x) {
                     for (d, &g) in sl_mut(d).iter_mut().zip(&gs[off..off + len]) {
                         *d += g;

@@ -77,6 +77,22 @@ impl Op {
         }
     }
 
+    /// Whether the op's backward rule never reads the node's own value (`y` in
+    /// `backward::dispatch`), so that [`crate::Tape::release_value`] may free it.
+    pub(crate) fn backward_ignores_output(&self) -> bool {
+        match self {
+            Op::Leaf
+            | Op::Reduce(..)
+            | Op::Index(..)
+            | Op::Concat(..)
+            | Op::MatMul(..)
+            | Op::Linear(..)
+            | Op::SparseLinear(..)
+            | Op::BatchedVecMat(..) => true,
+            Op::Unary(..) | Op::Binary(..) | Op::Softmax(..) | Op::Custom(..) => false,
+        }
+    }
+
     /// Every parent, in argument order.
     pub(crate) fn parents(&self) -> Vec<Var> {
         let mut out = Vec::new();

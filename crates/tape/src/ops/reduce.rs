@@ -150,7 +150,7 @@ impl Tape {
 /// The VJPs of every reduction (formulas on the forward methods).
 pub(crate) fn vjp(op: &ReduceOp, x: Var, g: &Mat, acc: &mut GradAcc<'_>) {
     let gs = sl(g);
-    let (r, c) = acc.value(x).dim();
+    let (r, c) = acc.dim(x);
     let Some(d) = acc.grad(x) else { return };
     match op {
         ReduceOp::Sum | ReduceOp::Mean => {
