@@ -63,25 +63,66 @@ impl SparseRows {
         if m * k < SPARSE_MIN_ENTRIES || m >= u32::MAX as usize || m * k >= u32::MAX as usize {
             return None;
         }
-        // Count first (stopping as soon as the input is too dense), then copy.
+        // One pass, without branches (at 5–15 % density a branch per entry mispredicts
+        // often): every entry is written to the next free slot, which advances only past a
+        // nonzero. The pass stops as soon as the input is too dense, so the lists need room
+        // for the budget plus one row plus the spare slot a trailing zero's write takes.
         let budget = (SPARSE_MAX_DENSITY * (m * k) as f64) as usize;
+        let room = budget + k + 1;
+        // The lists are not zeroed first: only the slots written are ever read.
+        let mut offsets = Vec::with_capacity(m + 1);
+        let (mut cols, mut vals) = (Vec::<u32>::with_capacity(room), Vec::with_capacity(room));
+        let (cs, vs) = (cols.spare_capacity_mut(), vals.spare_capacity_mut());
+        let mut n = 0;
+        offsets.push(0);
         // A hidden layer after ReLU is about half zeros: its first 16384 entries tell (an
         // input dense only at its start takes the dense product, which is merely slower).
-        let mut nnz = 0;
-        for (c, chunk) in sl(x).chunks(4096).enumerate() {
-            nnz += chunk.iter().filter(|&&v| v != 0.0).count();
-            let seen = ((c + 1) * 4096).min(m * k);
-            if nnz > budget || (c == 3 && nnz as f64 > 2.0 * SPARSE_MAX_DENSITY * seen as f64) {
+        let mut early = true;
+        for (r, row) in sl(x).chunks_exact(k).enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                cs[n].write(j as u32);
+                vs[n].write(v);
+                n += usize::from(v != 0.0);
+            }
+            offsets.push(n as u32);
+            let seen = (r + 1) * k;
+            if n > budget {
                 return None;
             }
+            if early && seen >= 16384 {
+                early = false;
+                if n as f64 > 2.0 * SPARSE_MAX_DENSITY * seen as f64 {
+                    return None;
+                }
+            }
         }
+        // SAFETY: slots `0..n` were all written: slot `i` was written while the next free
+        // slot was `i`, before that advanced past it; the capacity is `room ≥ n`.
+        unsafe {
+            cols.set_len(n);
+            vals.set_len(n);
+        }
+        // No shrinking (a copy): the capacity past the nonzeros is never written.
+        Some(SparseRows {
+            offsets,
+            cols,
+            vals,
+            width: k,
+        })
+    }
+
+    /// [`SparseRows::of`] written plainly, a branch per entry: the reference of the
+    /// branch-free copy (test below).
+    #[cfg(test)]
+    fn of_plain(x: &Mat) -> Option<SparseRows> {
+        let k = x.ncols();
+        Self::of(x)?;
         let mut rows = SparseRows {
-            offsets: Vec::with_capacity(m + 1),
-            cols: Vec::with_capacity(nnz),
-            vals: Vec::with_capacity(nnz),
+            offsets: vec![0],
+            cols: Vec::new(),
+            vals: Vec::new(),
             width: k,
         };
-        rows.offsets.push(0);
         for row in sl(x).chunks_exact(k) {
             for (j, &v) in row.iter().enumerate() {
                 if v != 0.0 {
@@ -321,4 +362,56 @@ pub(crate) struct SparseLinear {
     pub(crate) w: Var,
     /// The bias, if any.
     pub(crate) b: Option<Var>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `m × k` matrix with about `density` of its entries nonzero (some of them NaN or
+    /// ±∞, which count as nonzeros), the rest `+0` or `−0` (which do not).
+    fn input(m: usize, k: usize, density: f64, seed: u64) -> Mat {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        Mat::from_shape_fn((m, k), |_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            if u >= density {
+                return if x & 1 == 0 { 0.0 } else { -0.0 };
+            }
+            match x % 50 {
+                0 => Real::NAN,
+                1 => Real::INFINITY,
+                _ => (u * 8.0 - 0.1) as Real,
+            }
+        })
+    }
+
+    #[test]
+    fn the_branch_free_scan_finds_the_plain_scans_nonzeros() {
+        for (m, k, d, seed) in [
+            (512, 89, 0.05, 1),
+            (300, 97, 0.14, 2),
+            (97, 300, 0.01, 3),
+            (1024, 9, 0.1, 4),
+            (64, 200, 0.0, 5),
+        ] {
+            let x = input(m, k, d, seed);
+            let (a, b) = (
+                SparseRows::of(&x).unwrap(),
+                SparseRows::of_plain(&x).unwrap(),
+            );
+            assert_eq!(a.offsets, b.offsets, "{m}×{k}");
+            assert_eq!(a.cols, b.cols, "{m}×{k}");
+            let bits = |v: &[Real]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.vals), bits(&b.vals), "{m}×{k}");
+            assert_eq!(a.width, k);
+            if d > 0.0 {
+                assert!(a.nonzeros() > 0);
+            }
+        }
+        // Too dense: neither takes the sparse path.
+        assert!(SparseRows::of(&input(512, 89, 0.5, 6)).is_none());
+    }
 }
