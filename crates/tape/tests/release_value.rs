@@ -34,15 +34,12 @@ fn graph(t: &mut Tape, release: bool) -> (Var, Var, Var, Var) {
     (loss, x, w, b)
 }
 
-fn bits(m: &Mat) -> Vec<u64> {
-    m.iter().map(|v| f64::from(*v).to_bits()).collect()
-}
-
 #[test]
 fn a_released_value_leaves_every_gradient_bit_for_bit() {
     let (mut kept, mut freed) = (Tape::new(), Tape::new());
     let a = graph(&mut kept, false);
     let f = graph(&mut freed, true);
+    let bits = |m: &Mat| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
     kept.backward(a.0);
     freed.backward(f.0);
     assert_eq!(kept.scalar_value(a.0), freed.scalar_value(f.0));
