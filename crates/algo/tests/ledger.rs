@@ -94,7 +94,8 @@ fn missing_pairs_are_planned_added_atomically_and_mismatches_reported() {
             (info["t_env"].as_u64(), info["seed"].as_u64()),
             (Some(40), Some(r.seed))
         );
-        assert_eq!(info["wall_time_source"], "recorded");
+        assert_eq!(info["wall_time_source"], "checkpoints");
+        assert!(info["core_s"].as_f64().unwrap() >= info["wall_s"].as_f64().unwrap());
         assert!(info["env_steps_per_s"].as_f64().unwrap() > 0.0, "{info}");
         assert!(info["machine"]["cores"].as_u64().unwrap() >= 1);
         assert!(!info["git_commit"].as_str().unwrap().is_empty());

@@ -227,7 +227,7 @@ fn ledger_add_imports_a_finished_run_and_refuses_an_unfinished_one() {
         &std::fs::read_to_string(ledger.join("matrix-game/vdn/seed3/run.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(info["wall_time_source"], "file times");
+    assert_eq!(info["wall_time_source"], "checkpoints");
     assert_eq!(info["group"], "vdn");
     // Twice: refused.
     let o = add(&run, TINY);

@@ -4,8 +4,8 @@
 //! Interrupted and restarted, a plan therefore finishes with the results of an
 //! uninterrupted one (runs are deterministic and resume exactly).
 //!
-//! Each run's wall time is added up across sessions in `timing.json` in its directory,
-//! which the [`super::ledger`] reads for `run.json` and its cost estimates.
+//! Each run's time is kept by its own checkpoints ([`crate::run::clock`]), which the
+//! [`super::ledger`] reads for `run.json` and its cost estimates.
 
 use super::plan::PlannedRun;
 use crate::config::Config;
@@ -15,9 +15,10 @@ use crate::run::{
 use rayon::prelude::*;
 use std::fs;
 use std::path::Path;
-use std::time::Instant;
 
-/// The file with a run's accumulated wall time.
+/// The file in which runs made before checkpoints kept a clock had their wall time summed
+/// by the pipeline, over the sessions that ran to the end (a session stopped mid-run was
+/// not counted). Still read for such runs.
 pub const TIMING_JSON: &str = "timing.json";
 
 /// What happened to a run.
@@ -80,33 +81,18 @@ pub fn run_status(dir: &Path, config: &Config) -> RunStatus {
     }
 }
 
-/// The wall time spent on the run in `dir` so far (seconds, over every session run by
-/// [`run_one`]), if recorded.
+/// The wall time the pipeline recorded for a run made before checkpoints kept a clock
+/// ([`TIMING_JSON`]), if any.
 pub fn recorded_wall_s(dir: &Path) -> Option<f64> {
     let text = fs::read_to_string(dir.join(TIMING_JSON)).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     v.get("wall_s")?.as_f64()
 }
 
-fn add_wall_time(dir: &Path, seconds: f64, fresh: bool) -> Result<(), RunError> {
-    let before = if fresh {
-        0.0
-    } else {
-        recorded_wall_s(dir).unwrap_or(0.0)
-    };
-    let text = serde_json::json!({ "wall_s": before + seconds }).to_string() + "\n";
-    let path = dir.join(TIMING_JSON);
-    ovi_nn::checkpoint::write_atomic(&path, text.as_bytes()).map_err(|e| RunError::Corrupt {
-        path,
-        message: e.to_string(),
-    })
-}
-
 /// Runs one planned run to the end (skipping, resuming or starting it), holding its
 /// directory's lock throughout. A run with a checkpoint is resumed or skipped, never
 /// restarted: a checkpoint that cannot be read is an error, and nothing is deleted.
 pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
-    let t0 = Instant::now();
     let lock = RunLock::acquire(&run.dir)?;
     if has_checkpoint(&run.dir) {
         let on_disk = crate::run::read_run_config(&run.dir)?;
@@ -122,13 +108,11 @@ pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
         }
         let mut r = Run::resume(&run.dir)?;
         r.run_to_end(&mut |_| {})?;
-        add_wall_time(&run.dir, t0.elapsed().as_secs_f64(), false)?;
         return Ok(Outcome::Resumed);
     }
     create_run_dir(&run.config, &lock, true)?;
     let mut r = Run::start(run.config.clone(), &run.dir)?;
     r.run_to_end(&mut |_| {})?;
-    add_wall_time(&run.dir, t0.elapsed().as_secs_f64(), true)?;
     Ok(Outcome::Completed)
 }
 

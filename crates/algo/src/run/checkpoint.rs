@@ -1,6 +1,7 @@
 //! Checkpoints: `checkpoint/` holds `params.safetensors` (online parameters under their
 //! names, target networks under `target.`), `optim.safetensors`, `buffer.bin` and
-//! `state.json` (the run's counters), `config.toml` (the config it was written under, to
+//! `state.json` (the run's counters), `clock.json` (the time spent producing the run:
+//! [`super::clock`]), `config.toml` (the config it was written under, to
 //! which a resumed run's config is compared) and, written last, `checksums.json` (the
 //! size and CRC-64 of every other file, checked before anything is loaded:
 //! [`super::checksum`]).
@@ -10,6 +11,7 @@
 //! A crash at any point leaves a complete checkpoint under `checkpoint/` or, between the
 //! two renames, under `checkpoint.old/`, which [`load_checkpoint`] falls back to.
 
+use super::clock::{RunClock, CLOCK_JSON};
 use super::{buffer_io, checksum, io_err, AnyLearner, RunError};
 use crate::buffer::ReplayBuffer;
 use crate::config::Config;
@@ -49,6 +51,7 @@ pub(crate) fn save_checkpoint(
     dir: &Path,
     cfg: &Config,
     state: &RunState,
+    clock: &RunClock,
     learner: &AnyLearner,
     buffer: &ReplayBuffer,
     capacity: usize,
@@ -67,6 +70,8 @@ pub(crate) fn save_checkpoint(
     )?;
     let json = serde_json::to_string_pretty(state).expect("json");
     write_atomic(&tmp.join("state.json"), json.as_bytes())?;
+    let json = serde_json::to_string_pretty(clock).expect("json");
+    write_atomic(&tmp.join(CLOCK_JSON), json.as_bytes())?;
     write_atomic(&tmp.join("config.toml"), cfg.to_toml_string().as_bytes())?;
     checksum::write_manifest(&tmp)?;
     if old.exists() {
@@ -130,6 +135,31 @@ pub fn read_state(dir: &Path) -> Result<RunState, RunError> {
     let path = ck.join("state.json");
     let text = fs::read_to_string(&path).map_err(io_err(&path))?;
     parse_state(&path, &text)
+}
+
+/// The clock of the checkpoint in `dir`, verified against its checksums (`None` for
+/// checkpoints written before clocks were saved with them).
+pub fn read_clock(dir: &Path) -> Result<Option<RunClock>, RunError> {
+    let ck = checkpoint_to_load(dir)?;
+    checksum::verify(&ck)?;
+    let path = ck.join(CLOCK_JSON);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    let corrupt = |message: String| RunError::Corrupt {
+        path: path.clone(),
+        message,
+    };
+    let c: RunClock = serde_json::from_str(&text)
+        .map_err(|e| corrupt(super::config_diff::elide(&e.to_string(), 300)))?;
+    if !(c.wall_s >= 0.0 && c.core_s >= c.wall_s && c.core_s.is_finite()) {
+        return Err(corrupt(format!(
+            "wall_s = {} and core_s = {}: expected 0 <= wall_s <= core_s (finite)",
+            c.wall_s, c.core_s
+        )));
+    }
+    Ok(Some(c))
 }
 
 /// The config the checkpoint in `dir` was written under (`None` for checkpoints written

@@ -10,6 +10,7 @@
 mod buffer_io;
 mod checkpoint;
 pub mod checksum;
+pub mod clock;
 pub mod config_diff;
 mod learner_any;
 pub mod lock;
@@ -19,9 +20,10 @@ pub mod validate;
 
 pub use buffer_io::{decode as decode_buffer, encode as encode_buffer};
 pub use checkpoint::{
-    checkpoint_config, has_checkpoint, load_checkpoint, parse_state, read_state, RunState,
-    CHECKPOINT_DIR,
+    checkpoint_config, has_checkpoint, load_checkpoint, parse_state, read_clock, read_state,
+    RunState, CHECKPOINT_DIR,
 };
+pub use clock::RunClock;
 pub use learner_any::{AnyLearner, RunLearner};
 pub use lock::{RunLock, LOCK_FILE};
 
@@ -312,6 +314,7 @@ pub struct Run {
     test_env: Box<dyn Env>,
     acc: Accumulator,
     last_test_return: f64,
+    clock: clock::Stopwatch,
 }
 
 impl Run {
@@ -347,6 +350,12 @@ impl Run {
         }
         let mut run = Run::start_without_files(cfg, dir)?;
         let (state, buffer) = load_checkpoint(dir, &mut run.learner)?;
+        // A checkpoint from before clocks existed: its earlier time is unknown.
+        let saved = read_clock(dir)?.unwrap_or(RunClock {
+            complete: false,
+            ..RunClock::default()
+        });
+        run.clock = clock::Stopwatch::from(saved);
         let corrupt = |file: &str, message: String| RunError::Corrupt {
             path: dir.join(CHECKPOINT_DIR).join(file),
             message,
@@ -392,6 +401,10 @@ impl Run {
             test_env,
             acc: Accumulator::default(),
             last_test_return: f64::NAN,
+            clock: clock::Stopwatch::from(RunClock {
+                complete: true,
+                ..RunClock::default()
+            }),
             cfg,
         })
     }
@@ -402,6 +415,7 @@ impl Run {
     pub fn set_threads(&mut self, n: usize) -> Result<(), RunError> {
         AnyLearner::check_threads(&self.cfg.learner, n)?;
         self.learner.set_threads(n)?;
+        self.clock.set_threads(n);
         Ok(())
     }
 
@@ -610,10 +624,17 @@ impl Run {
             &self.dir,
             &self.cfg,
             &self.state,
+            &self.clock.read(),
             &self.learner,
             &self.buffer,
             self.cfg.learner.buffer_size,
         )
+    }
+
+    /// The time spent producing the run so far, over every session since its start
+    /// ([`clock`]).
+    pub fn clock(&self) -> RunClock {
+        self.clock.read()
     }
 
     /// The run directory.

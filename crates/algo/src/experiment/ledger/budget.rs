@@ -8,7 +8,8 @@ use crate::experiment::table::Experiment;
 
 /// Core-seconds per environment step for a group, and where the number comes from: the
 /// ledger's entries of the group, else of the whole experiment, else the experiment's
-/// stated default.
+/// stated default. An entry's cost is its `core_s` (wall time × update threads), or its
+/// `wall_s` where it has no `core_s` (runs added before clocks were kept).
 pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, &'static str) {
     let rate = |of_group: bool| {
         let r: Vec<f64> = entries
@@ -16,7 +17,7 @@ pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, 
             .filter(|e| !of_group || e.group == group)
             .filter_map(|e| {
                 let i = e.info.as_ref()?;
-                let w = i.wall_s?;
+                let w = i.core_s.or(i.wall_s)?;
                 (i.t_env > 0 && w > 0.0).then(|| w / i.t_env as f64)
             })
             .collect();
@@ -138,6 +139,7 @@ mod tests {
                 },
                 t_env: 1000,
                 wall_s: wall,
+                core_s: None,
                 wall_time_source: "recorded".into(),
                 env_steps_per_s: None,
                 ovi_version: "0".into(),
@@ -151,5 +153,9 @@ mod tests {
         ];
         assert_eq!(secs_per_step(exp, &l, "qmix").0, 2e-3);
         assert_eq!(secs_per_step(exp, &l, "qtran").0, 3e-3);
+        // A run on two threads: its cost is its core time, not its wall time.
+        let mut two = entry("qmix", Some(2.0));
+        two.info.as_mut().unwrap().core_s = Some(4.0);
+        assert_eq!(secs_per_step(exp, &[two], "qmix").0, 4e-3);
     }
 }

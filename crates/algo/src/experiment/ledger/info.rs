@@ -2,6 +2,7 @@
 //! machine, the wall time and environment steps per second, the `ovi` version.
 
 use crate::experiment::execute::recorded_wall_s;
+use crate::run::read_clock;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -53,9 +54,14 @@ pub struct RunInfo {
     pub t_env: u64,
     /// Wall time of the run in seconds, if known.
     pub wall_s: Option<f64>,
-    /// Where `wall_s` comes from: `recorded` (measured by the pipeline), `file times`
-    /// (from `config.toml` to the last write of `metrics.jsonl`, for runs started by
-    /// hand) or `unknown`.
+    /// Core-seconds of the run (wall time × update threads, summed over its sessions), when
+    /// its checkpoints kept a clock.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub core_s: Option<f64>,
+    /// Where `wall_s` comes from: `checkpoints` (the clock saved with every checkpoint,
+    /// summed over every session of the run: [`crate::run::clock`]), `recorded` (summed by
+    /// the pipeline over the sessions that ran to the end; older runs), `file times` (from
+    /// `config.toml` to the last write of `metrics.jsonl`, pauses included) or `unknown`.
     pub wall_time_source: String,
     /// `t_env / wall_s`, if known.
     pub env_steps_per_s: Option<f64>,
@@ -69,12 +75,12 @@ pub const RUN_INFO_FORMAT: &str = "ovi-run/1";
 impl RunInfo {
     /// Measures a finished run in `dir` of `t_env` steps, here and now.
     pub fn measure(experiment: &str, group: &str, seed: u64, dir: &Path, t_env: u64) -> RunInfo {
-        let (wall_s, source) = match recorded_wall_s(dir) {
-            Some(w) => (Some(w), "recorded"),
-            None => match file_time_span(dir) {
-                Some(w) => (Some(w), "file times"),
-                None => (None, "unknown"),
-            },
+        let clock = read_clock(dir).ok().flatten().filter(|c| c.complete);
+        let (wall_s, core_s, source) = match (clock, recorded_wall_s(dir), file_time_span(dir)) {
+            (Some(c), _, _) => (Some(c.wall_s), Some(c.core_s), "checkpoints"),
+            (None, Some(w), _) => (Some(w), None, "recorded"),
+            (None, None, Some(w)) => (Some(w), None, "file times"),
+            (None, None, None) => (None, None, "unknown"),
         };
         RunInfo {
             format: RUN_INFO_FORMAT.into(),
@@ -85,6 +91,7 @@ impl RunInfo {
             machine: Machine::here(),
             t_env,
             wall_s,
+            core_s,
             wall_time_source: source.into(),
             env_steps_per_s: wall_s.filter(|w| *w > 0.0).map(|w| t_env as f64 / w),
             ovi_version: env!("CARGO_PKG_VERSION").into(),
