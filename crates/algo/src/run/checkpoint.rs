@@ -18,7 +18,7 @@ use crate::config::Config;
 use ovi_nn::checkpoint::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The checkpoint directory's name inside a run directory.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
@@ -99,7 +99,7 @@ pub fn has_checkpoint(dir: &Path) -> bool {
 
 /// The checkpoint directory to load: `checkpoint/`, or `checkpoint.old/` when a crash
 /// came between the two renames of the swap.
-fn checkpoint_to_load(dir: &Path) -> Result<std::path::PathBuf, RunError> {
+fn checkpoint_to_load(dir: &Path) -> Result<PathBuf, RunError> {
     let cur = dir.join(CHECKPOINT_DIR);
     let old = dir.join("checkpoint.old");
     if cur.join("state.json").exists() {
@@ -137,20 +137,34 @@ pub fn read_state(dir: &Path) -> Result<RunState, RunError> {
     parse_state(&path, &text)
 }
 
+/// The path and text of a file of the checkpoint `ck` that older checkpoints lack (`None`
+/// when it is absent).
+fn read_optional(ck: &Path, name: &str) -> Result<Option<(PathBuf, String)>, RunError> {
+    let path = ck.join(name);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+    Ok(Some((path, text)))
+}
+
+/// An error about the file at `path`, with a message.
+fn corrupt_at(path: &Path) -> impl Fn(String) -> RunError + '_ {
+    move |message| RunError::Corrupt {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
 /// The clock of the checkpoint in `dir`, verified against its checksums (`None` for
 /// checkpoints written before clocks were saved with them).
 pub fn read_clock(dir: &Path) -> Result<Option<RunClock>, RunError> {
     let ck = checkpoint_to_load(dir)?;
     checksum::verify(&ck)?;
-    let path = ck.join(CLOCK_JSON);
-    if !path.exists() {
+    let Some((path, text)) = read_optional(&ck, CLOCK_JSON)? else {
         return Ok(None);
-    }
-    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
-    let corrupt = |message: String| RunError::Corrupt {
-        path: path.clone(),
-        message,
     };
+    let corrupt = corrupt_at(&path);
     let c: RunClock = serde_json::from_str(&text)
         .map_err(|e| corrupt(super::config_diff::elide(&e.to_string(), 300)))?;
     if !(c.wall_s >= 0.0 && c.core_s >= c.wall_s && c.core_s.is_finite()) {
@@ -166,15 +180,10 @@ pub fn read_clock(dir: &Path) -> Result<Option<RunClock>, RunError> {
 /// before it was saved with them).
 pub fn checkpoint_config(dir: &Path) -> Result<Option<Config>, RunError> {
     let ck = checkpoint_to_load(dir)?;
-    let path = ck.join("config.toml");
-    if !path.exists() {
+    let Some((path, text)) = read_optional(&ck, "config.toml")? else {
         return Ok(None);
-    }
-    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
-    let corrupt = |message: String| RunError::Corrupt {
-        path: path.clone(),
-        message,
     };
+    let corrupt = corrupt_at(&path);
     let mut table: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| corrupt(e.to_string()))?;
