@@ -161,7 +161,12 @@ fn corrupt_at(path: &Path) -> impl Fn(String) -> RunError + '_ {
 pub fn read_clock(dir: &Path) -> Result<Option<RunClock>, RunError> {
     let ck = checkpoint_to_load(dir)?;
     checksum::verify(&ck)?;
-    let Some((path, text)) = read_optional(&ck, CLOCK_JSON)? else {
+    clock_in(&ck)
+}
+
+/// The clock of the checkpoint directory `ck`, whose checksums the caller has verified.
+fn clock_in(ck: &Path) -> Result<Option<RunClock>, RunError> {
+    let Some((path, text)) = read_optional(ck, CLOCK_JSON)? else {
         return Ok(None);
     };
     let corrupt = corrupt_at(&path);
@@ -232,6 +237,16 @@ pub fn load_checkpoint(
     dir: &Path,
     learner: &mut AnyLearner,
 ) -> Result<(RunState, ReplayBuffer), RunError> {
+    let (state, _, buffer) = load_checkpoint_and_clock(dir, learner)?;
+    Ok((state, buffer))
+}
+
+/// [`load_checkpoint`], also returning the checkpoint's clock (`None` for checkpoints
+/// written before clocks were kept), read under the same checksum pass.
+pub(crate) fn load_checkpoint_and_clock(
+    dir: &Path,
+    learner: &mut AnyLearner,
+) -> Result<(RunState, Option<RunClock>, ReplayBuffer), RunError> {
     let ck = checkpoint_to_load(dir)?;
     checksum::verify(&ck)?;
     let state_path = ck.join("state.json");
@@ -245,5 +260,5 @@ pub fn load_checkpoint(
         path: buf_path,
         message,
     })?;
-    Ok((state, buffer))
+    Ok((state, clock_in(&ck)?, buffer))
 }

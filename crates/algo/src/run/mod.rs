@@ -349,9 +349,9 @@ impl Run {
             }
         }
         let mut run = Run::start_without_files(cfg, dir)?;
-        let (state, buffer) = load_checkpoint(dir, &mut run.learner)?;
+        let (state, saved, buffer) = checkpoint::load_checkpoint_and_clock(dir, &mut run.learner)?;
         // A checkpoint from before clocks existed: its earlier time is unknown.
-        let saved = read_clock(dir)?.unwrap_or(RunClock {
+        let saved = saved.unwrap_or(RunClock {
             complete: false,
             ..RunClock::default()
         });
@@ -629,12 +629,6 @@ impl Run {
             &self.buffer,
             self.cfg.learner.buffer_size,
         )
-    }
-
-    /// The time spent producing the run so far, over every session since its start
-    /// ([`clock`]).
-    pub fn clock(&self) -> RunClock {
-        self.clock.read()
     }
 
     /// The run directory.
