@@ -4,17 +4,19 @@
 
 use super::Entry;
 use crate::experiment::plan::PlannedRun;
-use crate::experiment::table::Experiment;
+use crate::experiment::table::{algorithm_of, Experiment};
 
 /// Core-seconds per environment step for a group, and where the number comes from: the
-/// ledger's entries of the group, else of the whole experiment, else the experiment's
-/// stated default. An entry's cost is its `core_s` (wall time × update threads), or its
-/// `wall_s` where it has no `core_s` (runs added before clocks were kept).
+/// ledger's entries of the group; else of the same algorithm in the experiment's other
+/// groups (its other maps or grid points: the algorithm sets most of the cost, a CW-QMIX
+/// update on SMAC-lite taking about 2.4 times QMIX's); else of the whole experiment; else
+/// the experiment's stated default. An entry's cost is its `core_s` (wall time × update
+/// threads), or its `wall_s` where it has no `core_s` (runs added before clocks were kept).
 pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, &'static str) {
-    let rate = |of_group: bool| {
+    let rate = |keep: &dyn Fn(&Entry) -> bool| {
         let r: Vec<f64> = entries
             .iter()
-            .filter(|e| !of_group || e.group == group)
+            .filter(|e| keep(e))
             .filter_map(|e| {
                 let i = e.info.as_ref()?;
                 let w = i.core_s.or(i.wall_s)?;
@@ -23,9 +25,12 @@ pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, 
             .collect();
         (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
     };
-    if let Some(r) = rate(true) {
+    let algo = algorithm_of(group);
+    if let Some(r) = rate(&|e| e.group == group) {
         (r, "this algorithm's runs in the ledger")
-    } else if let Some(r) = rate(false) {
+    } else if let Some(r) = rate(&|e| algorithm_of(&e.group) == algo) {
+        (r, "this algorithm's runs elsewhere in the experiment")
+    } else if let Some(r) = rate(&|_| true) {
         (r, "this experiment's runs in the ledger")
     } else {
         (exp.secs_per_step, "the experiment's stated default")
@@ -153,6 +158,22 @@ mod tests {
         ];
         assert_eq!(secs_per_step(exp, &l, "qmix").0, 2e-3);
         assert_eq!(secs_per_step(exp, &l, "qtran").0, 3e-3);
+        // A group without runs takes its algorithm's runs in other groups (another map,
+        // another grid point) before the experiment's other algorithms.
+        let maps = [
+            entry("3s_vs_5z/qmix", Some(2.0)),
+            entry("3s_vs_5z/cw-qmix", Some(5.0)),
+        ];
+        assert_eq!(
+            secs_per_step(exp, &maps, "5m_vs_6m/cw-qmix"),
+            (5e-3, "this algorithm's runs elsewhere in the experiment")
+        );
+        assert_eq!(
+            secs_per_step(exp, &maps, "5m_vs_6m/qmix-ovi"),
+            (3.5e-3, "this experiment's runs in the ledger")
+        );
+        let grid = [entry("qmix-ovi@beta=0.1", Some(6.0))];
+        assert_eq!(secs_per_step(exp, &grid, "qmix-ovi@beta=0.5").0, 6e-3);
         // A run on two threads: its cost is its core time, not its wall time.
         let mut two = entry("qmix", Some(2.0));
         two.info.as_mut().unwrap().core_s = Some(4.0);
