@@ -1,5 +1,6 @@
-//! Execution: each run single-threaded, `jobs` of them in parallel (rayon), with no
-//! scheduler of our own. A run whose directory already holds a finished checkpoint is
+//! Execution: each run on its own threads, `jobs` of them in parallel, started in plan
+//! order (a list scheduler: each worker takes the next run not yet taken, so the plan's
+//! seed-by-seed order is the order runs start and finish in). A run whose directory already holds a finished checkpoint is
 //! skipped; one with a partial checkpoint resumes from it; anything else starts afresh.
 //! Interrupted and restarted, a plan therefore finishes with the results of an
 //! uninterrupted one (runs are deterministic and resume exactly).
@@ -12,9 +13,10 @@ use crate::config::Config;
 use crate::run::{
     create_run_dir, has_checkpoint, read_state, Run, RunError, RunLock, RunState, CHECKPOINT_DIR,
 };
-use rayon::prelude::*;
 use std::fs;
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// The file in which runs made before checkpoints kept a clock had their wall time summed
 /// by the pipeline, over the sessions that ran to the end (a session stopped mid-run was
@@ -122,19 +124,39 @@ pub fn execute(
     jobs: usize,
     on_done: &(dyn Fn(&PlannedRun, &Outcome) + Sync),
 ) -> Vec<Outcome> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .expect("thread pool");
-    pool.install(|| {
-        runs.par_iter()
-            .map(|r| {
-                let out = run_one(r).unwrap_or_else(|e| Outcome::Failed(e.to_string()));
-                on_done(r, &out);
-                out
-            })
-            .collect()
+    in_order(runs, jobs, &|r| {
+        let out = run_one(r).unwrap_or_else(|e| Outcome::Failed(e.to_string()));
+        on_done(r, &out);
+        out
     })
+}
+
+/// Calls `work` on every item, `jobs` at a time, each of `jobs` workers taking the next
+/// item not yet taken: items start in their order, and a worker that finishes early takes
+/// the next one (the placement [`super::ledger::budget::take`] assumes). A parallel
+/// iterator would not do: it splits the list into halves, so that with two jobs the
+/// first and third runs start first. The results come back in the items' order.
+fn in_order<T: Sync, R: Send>(items: &[T], jobs: usize, work: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let results: Vec<Mutex<Option<R>>> = items.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, items.len().max(1)) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(k) else { break };
+                let r = work(item);
+                *results[k].lock().expect("a result slot") = Some(r);
+            });
+        }
+    });
+    results
+        .into_iter()
+        .map(|m| {
+            m.into_inner()
+                .expect("a result slot")
+                .expect("every item is run")
+        })
+        .collect()
 }
 
 /// A run that failed.
@@ -164,4 +186,39 @@ pub fn failures(runs: &[PlannedRun], outcomes: &[Outcome]) -> Vec<Failure> {
             _ => None,
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::in_order;
+    use std::sync::{Barrier, Mutex};
+
+    /// With two jobs, the first two items start first, before the third: items 0 and 1
+    /// each wait for the other at a barrier, so a scheduler that started item 2 before
+    /// item 1 would record it in between (rayon's halves start items 0 and 2).
+    #[test]
+    fn runs_start_in_plan_order() {
+        let started = Mutex::new(Vec::new());
+        let both = Barrier::new(2);
+        let items: Vec<usize> = (0..5).collect();
+        let out = in_order(&items, 2, &|&k| {
+            started.lock().unwrap().push(k);
+            if k < 2 {
+                both.wait();
+            }
+            k * 10
+        });
+        assert_eq!(out, [0, 10, 20, 30, 40]);
+        let started = started.into_inner().unwrap();
+        let mut first_two = started[..2].to_vec();
+        first_two.sort_unstable();
+        assert_eq!(first_two, [0, 1], "start order {started:?}");
+        assert_eq!(started.len(), 5);
+        // One job: strictly in order; more jobs than items: each item once.
+        let one = Mutex::new(Vec::new());
+        in_order(&items, 1, &|&k| one.lock().unwrap().push(k));
+        assert_eq!(one.into_inner().unwrap(), items);
+        assert_eq!(in_order(&items[..2], 8, &|&k| k), [0, 1]);
+        assert!(in_order(&items[..0], 2, &|&k| k).is_empty());
+    }
 }
