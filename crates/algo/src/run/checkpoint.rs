@@ -9,7 +9,9 @@
 //! A new checkpoint is written into `checkpoint.tmp/`, then swapped in by renames
 //! (`checkpoint` → `checkpoint.old`, `checkpoint.tmp` → `checkpoint`, remove the old one).
 //! A crash at any point leaves a complete checkpoint under `checkpoint/` or, between the
-//! two renames, under `checkpoint.old/`, which [`load_checkpoint`] falls back to.
+//! two renames, under `checkpoint.old/`, which [`load_checkpoint`] falls back to. A
+//! reader in another process that overlapped a swap (its checkpoint's manifest changed
+//! during the read) reads again.
 
 use super::clock::{RunClock, CLOCK_JSON};
 use super::{buffer_io, checksum, io_err, AnyLearner, RunError};
@@ -244,6 +246,44 @@ pub fn load_checkpoint(
 /// [`load_checkpoint`], also returning the checkpoint's clock (`None` for checkpoints
 /// written before clocks were kept), read under the same checksum pass.
 pub(crate) fn load_checkpoint_and_clock(
+    dir: &Path,
+    learner: &mut AnyLearner,
+) -> Result<(RunState, Option<RunClock>, ReplayBuffer), RunError> {
+    // Another process (`ovi eval`, `ovi render`) may read a run's checkpoint while the
+    // run swaps in the next one, so that the reads see part of each. Every checkpoint has
+    // a manifest of its own (its `state.json` differs), so a manifest unchanged across
+    // the whole read means no swap came between; otherwise the read is done again.
+    for _ in 1..READ_ATTEMPTS {
+        let before = manifest_now(dir);
+        let read = read_checkpoint(dir, learner);
+        if manifest_now(dir) == before {
+            return read;
+        }
+    }
+    let before = manifest_now(dir);
+    let read = read_checkpoint(dir, learner)?;
+    if manifest_now(dir) != before {
+        return Err(RunError::Corrupt {
+            path: dir.join(CHECKPOINT_DIR),
+            message: format!(
+                "replaced by a newer checkpoint during each of {READ_ATTEMPTS} reads; \
+                 try again"
+            ),
+        });
+    }
+    Ok(read)
+}
+
+/// How many times a checkpoint replaced while it was read is read again.
+const READ_ATTEMPTS: usize = 8;
+
+/// The bytes of `checkpoint/checksums.json`, if there is one.
+fn manifest_now(dir: &Path) -> Option<Vec<u8>> {
+    fs::read(dir.join(CHECKPOINT_DIR).join(checksum::MANIFEST)).ok()
+}
+
+/// One read of the last complete checkpoint, for [`load_checkpoint_and_clock`].
+fn read_checkpoint(
     dir: &Path,
     learner: &mut AnyLearner,
 ) -> Result<(RunState, Option<RunClock>, ReplayBuffer), RunError> {
