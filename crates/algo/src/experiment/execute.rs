@@ -1,7 +1,7 @@
-//! Execution: each run on its own threads, `jobs` of them in parallel, started in plan
-//! order (a list scheduler: each worker takes the next run not yet taken, so the plan's
-//! seed-by-seed order is the order runs start and finish in). A run whose directory already holds a finished checkpoint is
-//! skipped; one with a partial checkpoint resumes from it; anything else starts afresh.
+//! Execution: `jobs` runs in parallel, each on a worker thread of its own, started in
+//! plan order (a list scheduler: each worker takes the next run not yet taken, so the
+//! plan's seed-by-seed order is the order runs start in). A run whose directory already
+//! holds a finished checkpoint is skipped; one with a partial checkpoint resumes from it; anything else starts afresh.
 //! Interrupted and restarted, a plan therefore finishes with the results of an
 //! uninterrupted one (runs are deterministic and resume exactly).
 //!

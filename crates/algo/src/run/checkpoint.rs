@@ -253,25 +253,19 @@ pub(crate) fn load_checkpoint_and_clock(
     // run swaps in the next one, so that the reads see part of each. Every checkpoint has
     // a manifest of its own (its `state.json` differs), so a manifest unchanged across
     // the whole read means no swap came between; otherwise the read is done again.
-    for _ in 1..READ_ATTEMPTS {
+    for _ in 0..READ_ATTEMPTS {
         let before = manifest_now(dir);
         let read = read_checkpoint(dir, learner);
         if manifest_now(dir) == before {
             return read;
         }
     }
-    let before = manifest_now(dir);
-    let read = read_checkpoint(dir, learner)?;
-    if manifest_now(dir) != before {
-        return Err(RunError::Corrupt {
-            path: dir.join(CHECKPOINT_DIR),
-            message: format!(
-                "replaced by a newer checkpoint during each of {READ_ATTEMPTS} reads; \
-                 try again"
-            ),
-        });
-    }
-    Ok(read)
+    Err(RunError::Corrupt {
+        path: dir.join(CHECKPOINT_DIR),
+        message: format!(
+            "replaced by a newer checkpoint during each of {READ_ATTEMPTS} reads; try again"
+        ),
+    })
 }
 
 /// How many times a checkpoint replaced while it was read is read again.
