@@ -45,14 +45,29 @@ pub enum Figure {
     /// Mean ± standard error over seeds against environment steps, every group in one
     /// panel (Figure 4).
     Curves,
-    /// One panel per map, each with every algorithm's curve (Figure 5).
-    MapPanels,
+    /// One panel per map, each with every algorithm's curve (Figure 5), and optionally a
+    /// second row of panels, one per map again, of another metric: a win rate that stays
+    /// at 0 for every algorithm hides their differences, which the test return shows.
+    MapPanels {
+        /// The metric of the second row, if any.
+        second_row: Option<Metric>,
+    },
     /// Each seed's final value as a bar per algorithm, so that seeds ending at the same
     /// few values (the matrix game's 6 and 8) can be told apart (Figure 3).
     SeedFinals,
     /// Each seed's final value as a bar, grouped by the grid key's value, one panel per
     /// algorithm (a dashed line marks each group's mean).
     GridFinals,
+}
+
+impl Figure {
+    /// The metric the figure draws besides the experiment's own, if any.
+    pub fn second_metric(&self) -> Option<Metric> {
+        match *self {
+            Figure::MapPanels { second_row } => second_row,
+            _ => None,
+        }
+    }
 }
 
 /// What an experiment prints after its table of finals.
@@ -223,7 +238,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         grid: None,
         seeds: 5,
         metric: TEST_WIN_RATE,
-        figure: Figure::MapPanels,
+        // SMAC-lite's shaped return tells apart algorithms that all lose (3s_vs_5z).
+        figure: Figure::MapPanels {
+            second_row: Some(TEST_RETURN),
+        },
         print: Print::Finals,
         // Not measured yet: stated as predator-prey's until the ledger has timings.
         secs_per_step: PRED_PREY_SECS_PER_STEP,

@@ -144,8 +144,33 @@ fn plain(
             finished: true,
         })
         .collect();
-    let results = collect(&members, exp.metric.key).map_err(CliError::input)?;
-    report(exp, &results, seeds, out, out, common.quiet, json!({}))
+    let c = Collected::of(exp, |key| collect(&members, key))?;
+    report(exp, &c, seeds, out, out, common.quiet, json!({}))
+}
+
+/// An experiment's results: of its metric and, when its figure draws one, of a second
+/// (SMAC-lite's test return under its win rate).
+struct Collected {
+    results: Results,
+    second: Option<Results>,
+}
+
+impl Collected {
+    /// Collects with `by_metric` the experiment's metric and its figure's second.
+    fn of(
+        exp: &Experiment,
+        by_metric: impl Fn(&str) -> Result<Results, ovi_algo::run::RunError>,
+    ) -> Result<Self, CliError> {
+        Ok(Collected {
+            results: by_metric(exp.metric.key).map_err(CliError::input)?,
+            second: exp
+                .figure
+                .second_metric()
+                .map(|m| by_metric(m.key))
+                .transpose()
+                .map_err(CliError::input)?,
+        })
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -214,22 +239,20 @@ fn with_ledger(
                 .map_err(|e| format!("adding to the ledger: {e}"))?;
             let _one_at_a_time = redraw.lock().unwrap_or_else(|e| e.into_inner());
             Ok(
-                match ledger_results(&ledger, exp, sel, seeds, out, dir).and_then(
-                    |(results, extra)| {
-                        write_results(exp, &results, seeds, &dir.join(exp.name), out, extra)
-                    },
-                ) {
+                match ledger_results(&ledger, exp, sel, seeds, out, dir).and_then(|(c, extra)| {
+                    write_results(exp, &c, seeds, &dir.join(exp.name), out, extra)
+                }) {
                     Ok(_) => format!("{added}, figure redrawn"),
                     Err(e) => format!("{added} (figure not redrawn: {e})"),
                 },
             )
         })
     };
-    let (results, extra) = ledger_results(&ledger, exp, sel, seeds, out, dir)?;
-    if results.groups.iter().any(|g| !g.runs.is_empty()) {
+    let (c, extra) = ledger_results(&ledger, exp, sel, seeds, out, dir)?;
+    if c.results.groups.iter().any(|g| !g.runs.is_empty()) {
         report(
             exp,
-            &results,
+            &c,
             seeds,
             &dir.join(exp.name),
             out,
@@ -257,33 +280,37 @@ fn ledger_results(
     seeds: &[u64],
     out: &Path,
     dir: &Path,
-) -> Result<(Results, Value), CliError> {
+) -> Result<(Collected, Value), CliError> {
     let state = ledger.state(exp, sel, seeds, out).map_err(plan_error)?;
-    let results = state.results(exp.metric.key).map_err(CliError::input)?;
+    let c = Collected::of(exp, |key| state.results(key))?;
     let mismatched: Vec<Value> = state
         .mismatched
         .iter()
         .map(|m| json!({ "dir": m.entry.dir, "keys": m.keys, "problem": m.problem }))
         .collect();
     let extra = json!({ "missing": state.missing.len(), "mismatched": mismatched, "ledger": dir });
-    Ok((results, extra))
+    Ok((c, extra))
 }
 
 /// Prints the finals, writes `results.json` and the figure into `dir`, and prints the
 /// experiment's extras (the learned tables, read from the runs in `work`).
 fn report(
     exp: &Experiment,
-    results: &Results,
+    c: &Collected,
     seeds: &[u64],
     dir: &Path,
     work: &Path,
     quiet: bool,
     extra: Value,
 ) -> Result<(), CliError> {
-    print_finals(results, seeds);
-    let (path, fig) = write_results(exp, results, seeds, dir, work, extra)?;
+    print_finals(&c.results, seeds);
+    if let (Some(second), Some(m)) = (&c.second, exp.figure.second_metric()) {
+        println!("\nfinal {}:", m.label);
+        print_finals(second, seeds);
+    }
+    let (path, fig) = write_results(exp, c, seeds, dir, work, extra)?;
     if let Print::MatrixTables(algos) = exp.print {
-        print_tables(work, results, algos)?;
+        print_tables(work, &c.results, algos)?;
     }
     if !quiet {
         eprintln!("ovi: wrote {} and {}", path.display(), fig.display());
@@ -294,13 +321,23 @@ fn report(
 /// Writes `results.json` and the figure into `dir`; returns their paths.
 fn write_results(
     exp: &Experiment,
-    results: &Results,
+    c: &Collected,
     seeds: &[u64],
     dir: &Path,
     work: &Path,
     extra: Value,
 ) -> Result<(PathBuf, PathBuf), CliError> {
+    let results = &c.results;
     let mut doc = results.to_json();
+    if let Some(second) = &c.second {
+        // The runs are the same: only the metric's part.
+        let s = second.to_json();
+        doc["second_metric"] = json!({
+            "metric": s["metric"],
+            "statistic": s["statistic"],
+            "algorithms": s["algorithms"],
+        });
+    }
     let path = dir.join("results.json");
     let before: Option<Value> = std::fs::read_to_string(&path)
         .ok()
@@ -336,7 +373,7 @@ fn write_results(
     std::fs::create_dir_all(dir).map_err(|e| other(format!("{}: {e}", dir.display())))?;
     let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
     ovi_nn::checkpoint::write_atomic(&path, text.as_bytes()).map_err(other)?;
-    let fig = figures::draw(exp, results, dir).map_err(other)?;
+    let fig = figures::draw(exp, results, c.second.as_ref(), dir).map_err(other)?;
     Ok((path, fig))
 }
 

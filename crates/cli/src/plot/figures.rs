@@ -1,8 +1,8 @@
 //! The figure of each kind of experiment, drawn from its collected results.
 
 use super::bars::{seed_final_panels, seed_finals, BarPanel, Bars};
-use super::{curves, panels, Axes, Series};
-use ovi_algo::experiment::table::{algorithm_of, map_of, Experiment, Figure};
+use super::{curves, panels, Axes, Panel, Series};
+use ovi_algo::experiment::table::{algorithm_of, map_of, Experiment, Figure, Metric};
 use ovi_algo::experiment::Results;
 use std::path::{Path, PathBuf};
 
@@ -59,50 +59,92 @@ fn series_of<'a>(
         .collect()
 }
 
-/// Draws the experiment's figure into `dir`; returns its path.
-pub fn draw(exp: &Experiment, results: &Results, dir: &Path) -> Result<PathBuf, String> {
+/// The axes of a metric against environment steps; rates share one scale, `0..1`,
+/// across panels and figures.
+fn steps_axes(metric: &Metric) -> Axes<'_> {
+    Axes {
+        x: "environment steps",
+        y: metric.label,
+        x_steps: true,
+        y_range: metric.key.contains("won").then_some((0.0, 1.0)),
+    }
+}
+
+/// Figure 5's grid: a row of one panel per map (maps in the order the groups first
+/// name them) of `metric`, and, with `second`, the same maps again below, of the second
+/// metric. Each row is padded with blank cells to a whole number of `columns`, so that
+/// a map's two panels stand in the same column. Returns the panels and `columns`.
+fn map_panels<'a>(
+    metric: &'a Metric,
+    results: &Results,
+    second: Option<(&'a Metric, &Results)>,
+    differ: bool,
+) -> (Vec<Panel<'a>>, usize) {
+    let mut maps: Vec<&str> = Vec::new();
+    for g in &results.groups {
+        let m = map_of(&g.name).unwrap_or("");
+        if !maps.contains(&m) {
+            maps.push(m);
+        }
+    }
+    let columns = maps.len().clamp(1, 3);
+    let row = |metric: &'a Metric, results: &Results| {
+        let mut row: Vec<Panel<'a>> = maps
+            .iter()
+            .map(|m| {
+                let of_map = results
+                    .groups
+                    .iter()
+                    .filter(|g| map_of(&g.name).unwrap_or("") == *m);
+                Panel {
+                    name: format!("map {m}"),
+                    axes: steps_axes(metric),
+                    series: series_of(of_map, |g| algorithm_of(g).to_string(), differ),
+                }
+            })
+            .collect();
+        while !row.len().is_multiple_of(columns) {
+            row.push(Panel {
+                name: String::new(),
+                axes: steps_axes(metric),
+                series: Vec::new(),
+            });
+        }
+        row
+    };
+    let mut grid = row(metric, results);
+    if let Some((m, r)) = second {
+        grid.extend(row(m, r));
+    }
+    (grid, columns)
+}
+
+/// Draws the experiment's figure into `dir`; returns its path. `second` holds the
+/// results of the figure's second metric ([`Figure::second_metric`]), when it has one.
+pub fn draw(
+    exp: &Experiment,
+    results: &Results,
+    second: Option<&Results>,
+    dir: &Path,
+) -> Result<PathBuf, String> {
     let path = dir.join(FIGURE);
     let (seeds, differ) = seed_counts(results);
-    // Rates share one scale across panels and figures.
-    let rate = exp.metric.key.contains("won");
-    let steps = Axes {
-        x: "environment steps",
-        y: exp.metric.label,
-        x_steps: true,
-        y_range: rate.then_some((0.0, 1.0)),
-    };
+    let steps = steps_axes(&exp.metric);
     match exp.figure {
         Figure::Curves => {
             let s = series_of(results.groups.iter(), str::to_string, differ);
             let title = format!("{}: {} (mean ± s.e., {seeds})", exp.title, exp.metric.label);
             curves(&path, &title, steps, &s)?;
         }
-        Figure::MapPanels => {
-            let mut maps: Vec<&str> = Vec::new();
-            for g in &results.groups {
-                let m = map_of(&g.name).unwrap_or("");
-                if !maps.contains(&m) {
-                    maps.push(m);
-                }
-            }
-            let grid: Vec<(String, Vec<Series>)> = maps
-                .iter()
-                .map(|m| {
-                    let of_map = results
-                        .groups
-                        .iter()
-                        .filter(|g| map_of(&g.name).unwrap_or("") == *m);
-                    (
-                        format!("map {m}"),
-                        series_of(of_map, |g| algorithm_of(g).to_string(), differ),
-                    )
-                })
-                .collect();
-            let title = format!(
-                "{}: {} per map (mean ± s.e., {seeds})",
-                exp.title, exp.metric.label
-            );
-            panels(&path, &title, steps, &grid, maps.len().min(3))?;
+        Figure::MapPanels { second_row } => {
+            let both = second_row.as_ref().zip(second);
+            let (grid, columns) = map_panels(&exp.metric, results, both, differ);
+            let what = match both {
+                Some((m, _)) => format!("{} (top) and {} (bottom)", exp.metric.label, m.label),
+                None => exp.metric.label.to_string(),
+            };
+            let title = format!("{}: {what} per map (mean ± s.e., {seeds})", exp.title);
+            panels(&path, &title, &grid, columns)?;
         }
         Figure::SeedFinals => {
             let bars: Vec<Bars> = results
@@ -229,5 +271,61 @@ mod tests {
         assert_eq!(seed_counts(&r), ("1 seed".to_string(), false));
         let s = series_of(r.groups.iter(), str::to_string, false);
         assert_eq!(s[0].label, "qmix");
+    }
+
+    #[test]
+    fn map_panels_put_the_second_metric_in_a_row_below_in_the_same_columns() {
+        use ovi_algo::experiment::table::{TEST_RETURN, TEST_WIN_RATE};
+        let r = results(vec![
+            group("5m_vs_6m/qmix", 2),
+            group("5m_vs_6m/cw-qmix", 2),
+            group("3s_vs_5z/qmix", 2),
+        ]);
+        let (grid, columns) = map_panels(&TEST_WIN_RATE, &r, Some((&TEST_RETURN, &r)), false);
+        assert_eq!(columns, 2);
+        let names: Vec<&str> = grid.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "map 5m_vs_6m",
+                "map 3s_vs_5z",
+                "map 5m_vs_6m",
+                "map 3s_vs_5z"
+            ]
+        );
+        let ys: Vec<&str> = grid.iter().map(|p| p.axes.y).collect();
+        assert_eq!(
+            ys,
+            [
+                "test win rate",
+                "test win rate",
+                "greedy test return",
+                "greedy test return"
+            ]
+        );
+        // The rate keeps its fixed scale; the return is fitted.
+        assert_eq!(grid[0].axes.y_range, Some((0.0, 1.0)));
+        assert_eq!(grid[2].axes.y_range, None);
+        let curves: Vec<usize> = grid.iter().map(|p| p.series.len()).collect();
+        assert_eq!(curves, [2, 1, 2, 1]);
+        // Without a second metric, one row.
+        let (grid, _) = map_panels(&TEST_WIN_RATE, &r, None, false);
+        assert_eq!(grid.len(), 2);
+    }
+
+    #[test]
+    fn a_row_of_map_panels_is_padded_to_whole_columns() {
+        use ovi_algo::experiment::table::{TEST_RETURN, TEST_WIN_RATE};
+        let r = results((0..4).map(|k| group(&format!("m{k}/qmix"), 1)).collect());
+        let (grid, columns) = map_panels(&TEST_WIN_RATE, &r, Some((&TEST_RETURN, &r)), false);
+        assert_eq!(columns, 3);
+        // Two rows of rates (m0 m1 m2 / m3 and two blanks), then two rows of returns.
+        assert_eq!(grid.len(), 12);
+        assert_eq!(grid[3].name, "map m3");
+        assert!(grid[4].name.is_empty() && grid[4].series.is_empty());
+        assert!(grid[5].series.is_empty());
+        assert_eq!(grid[6].name, "map m0");
+        assert_eq!(grid[6].axes.y, "greedy test return");
+        assert_eq!(grid[9].name, "map m3");
     }
 }

@@ -35,6 +35,17 @@ pub struct Axes<'a> {
     pub y_range: Option<(f64, f64)>,
 }
 
+/// One panel of a grid: its title, axes and curves.
+#[derive(Clone, Debug)]
+pub struct Panel<'a> {
+    /// The panel's title (`map 5m_vs_6m`); empty for none.
+    pub name: String,
+    /// Its axes.
+    pub axes: Axes<'a>,
+    /// Its curves (none: the cell stays blank, to keep a row's panels aligned).
+    pub series: Vec<Series>,
+}
+
 pub(crate) type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
 pub(crate) fn err(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> String + '_ {
@@ -62,22 +73,26 @@ pub fn colours(labels: &[&str]) -> Vec<RGBColor> {
 
 /// Draws `series` into one panel of an SVG at `path`, the legend to its right.
 pub fn curves(path: &Path, title: &str, axes: Axes<'_>, series: &[Series]) -> Result<(), String> {
-    panels(path, title, axes, &[(String::new(), series.to_vec())], 1)
+    let one = Panel {
+        name: String::new(),
+        axes,
+        series: series.to_vec(),
+    };
+    panels(path, title, &[one], 1)
 }
 
-/// Draws a grid of panels (`columns` wide), each `(title, series)`, sharing one legend
-/// of every label on the right.
+/// Draws a grid of panels (`columns` wide, filled row by row), sharing one legend of
+/// every label on the right.
 pub fn panels(
     path: &Path,
     title: &str,
-    axes: Axes<'_>,
-    panels: &[(String, Vec<Series>)],
+    panels: &[Panel<'_>],
     columns: usize,
 ) -> Result<(), String> {
     let e = err(path);
     if panels
         .iter()
-        .all(|(_, s)| s.iter().all(|s| s.points.is_empty()))
+        .all(|p| p.series.iter().all(|s| s.points.is_empty()))
     {
         return Err(format!("{}: nothing to plot", path.display()));
     }
@@ -93,8 +108,8 @@ pub fn panels(
     head.titled(title, ("sans-serif", 22)).map_err(|x| e(&x))?;
     let (plots, legend_area) = body.split_horizontally(w - 200);
     let mut labels: Vec<&str> = Vec::new();
-    for (_, s) in panels {
-        for s in s {
+    for p in panels {
+        for s in &p.series {
             if !labels.contains(&s.label.as_str()) {
                 labels.push(&s.label);
             }
@@ -102,8 +117,8 @@ pub fn panels(
     }
     let palette = colours(&labels);
     let colour_of = |l: &str| palette[labels.iter().position(|x| *x == l).expect("label")];
-    for (area, (name, series)) in plots.split_evenly((rows, columns)).iter().zip(panels) {
-        panel(area, name, axes, series, &colour_of).map_err(|x| e(&x))?;
+    for (area, p) in plots.split_evenly((rows, columns)).iter().zip(panels) {
+        panel(area, &p.name, p.axes, &p.series, &colour_of).map_err(|x| e(&x))?;
     }
     legend(&legend_area, &labels, &palette).map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))?;
