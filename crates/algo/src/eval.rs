@@ -9,7 +9,7 @@ use crate::learner::ovi::instructor_in_dim;
 use crate::run::AnyLearner;
 use crate::runner::{run_episode, EpisodeStats};
 use crate::seeds::{self, Stream};
-use ovi_envs::{Env, EnvError};
+use ovi_envs::{Env, EnvConfig, EnvError};
 use ovi_mixers::{Instructor, RnnAgent};
 use ovi_nn::{Bound, ParamStore};
 use ovi_tape::{Mat, Tape, Var};
@@ -26,18 +26,24 @@ pub struct EvalSummary {
     pub return_se: f64,
     /// Mean episode length.
     pub ep_length_mean: f64,
-    /// Mean captures (predator–prey).
-    pub captures_mean: f64,
-    /// Mean mis-captures (predator–prey).
-    pub mis_captures_mean: f64,
-    /// Fraction of battles won (SMAC-lite; 0 elsewhere).
-    pub win_rate: f64,
+    /// Mean captures (predator–prey only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub captures_mean: Option<f64>,
+    /// Mean mis-captures (predator–prey only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mis_captures_mean: Option<f64>,
+    /// Fraction of battles won (SMAC-lite only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub win_rate: Option<f64>,
 }
 
-/// Runs `episodes` greedy episodes with environment seeds derived from `seed`.
+/// Runs `episodes` greedy episodes of `env` (built from `env_cfg`, whose kind decides
+/// which of the environment-specific statistics are reported, as in the training log)
+/// with environment seeds derived from `seed`.
 pub fn evaluate(
     learner: &AnyLearner,
     env: &mut dyn Env,
+    env_cfg: &EnvConfig,
     episodes: usize,
     seed: u64,
 ) -> Result<EvalSummary, EnvError> {
@@ -62,14 +68,16 @@ pub fn evaluate(
     } else {
         0.0
     };
+    let pred_prey = matches!(env_cfg, EnvConfig::PredPrey(_));
     Ok(EvalSummary {
         episodes,
         return_mean: m,
         return_se: (var / n).sqrt(),
         ep_length_mean: mean(&|s| s.len as f64),
-        captures_mean: mean(&|s| s.info.captures as f64),
-        mis_captures_mean: mean(&|s| s.info.mis_captures as f64),
-        win_rate: mean(&|s| s.info.battle_won as u8 as f64),
+        captures_mean: pred_prey.then(|| mean(&|s| s.info.captures as f64)),
+        mis_captures_mean: pred_prey.then(|| mean(&|s| s.info.mis_captures as f64)),
+        win_rate: matches!(env_cfg, EnvConfig::Smaclite(_))
+            .then(|| mean(&|s| s.info.battle_won as u8 as f64)),
     })
 }
 
@@ -242,5 +250,33 @@ pub fn deep_tables(
         instructors,
         q_jt,
         greedy,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::presets;
+
+    fn summary(preset: &str) -> EvalSummary {
+        let cfg = presets::config(preset).unwrap();
+        let mut env = cfg.env.build().unwrap();
+        let learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
+        evaluate(&learner, env.as_mut(), &cfg.env, 2, 7).unwrap()
+    }
+
+    #[test]
+    fn only_the_environments_own_statistics_are_reported() {
+        let s = summary("smaclite-3m/qmix");
+        assert!(s.win_rate.is_some());
+        assert!(s.captures_mean.is_none() && s.mis_captures_mean.is_none());
+        let p = summary("pred-prey/qmix");
+        assert!(p.win_rate.is_none());
+        assert!(p.captures_mean.is_some() && p.mis_captures_mean.is_some());
+        let m = summary("matrix-ovi/qmix");
+        assert!(m.win_rate.is_none() && m.captures_mean.is_none());
+        // In `ovi eval`'s JSON a statistic of another environment is absent, not 0.
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json.get("captures_mean").is_none() && json["win_rate"].is_number());
     }
 }

@@ -186,6 +186,11 @@ const BETAS: Axis = Axis {
 /// core-hours on the 2-core Xeon of `docs/results/pred-prey.md`.
 const PRED_PREY_SECS_PER_STEP: f64 = 6.3e-3;
 
+/// SMAC-lite's stated cost: the mean over QMIX, CW-QMIX and QMIX-OVI of their core-seconds
+/// per step in the ledger's 1M-step runs on 5m_vs_6m and 3s_vs_5z (AMD EPYC, 2026-12-22
+/// and 23): QMIX about 1.4–2.0e-3, CW-QMIX 5.7–5.9e-3, QMIX-OVI 5.3e-3.
+const SMACLITE_SECS_PER_STEP: f64 = 4.3e-3;
+
 /// The experiments of the paper.
 pub const EXPERIMENTS: &[Experiment] = &[
     Experiment {
@@ -243,8 +248,7 @@ pub const EXPERIMENTS: &[Experiment] = &[
             second_row: Some(TEST_RETURN),
         },
         print: Print::Finals,
-        // Not measured yet: stated as predator-prey's until the ledger has timings.
-        secs_per_step: PRED_PREY_SECS_PER_STEP,
+        secs_per_step: SMACLITE_SECS_PER_STEP,
     },
     Experiment {
         name: "beta-ablation-matrix-ovi",

@@ -28,8 +28,14 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut env = cfg.env.build().map_err(CliError::input)?;
     let mut learner = AnyLearner::new(&cfg.learner, env.spec(), cfg.seed);
     let (state, _) = load_checkpoint(&args.dir, &mut learner).map_err(run_error)?;
-    let summary = evaluate(&learner, env.as_mut(), args.episodes as usize, args.seed)
-        .map_err(|e| CliError::Other(e.into()))?;
+    let summary = evaluate(
+        &learner,
+        env.as_mut(),
+        &cfg.env,
+        args.episodes as usize,
+        args.seed,
+    )
+    .map_err(|e| CliError::Other(e.into()))?;
     let mut out = serde_json::json!({
         "run": args.dir.display().to_string(),
         "algo": cfg.learner.algo.name(),
