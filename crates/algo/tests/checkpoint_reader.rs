@@ -1,10 +1,10 @@
 //! A checkpoint read while its run writes the next one (`ovi eval` or `ovi render` on a
-//! live run): the swap of `checkpoint.tmp/` into `checkpoint/` can replace the files
+//! live run, or a second `ovi reproduce` reading its counters): the swap of `checkpoint.tmp/` into `checkpoint/` can replace the files
 //! between the reader's reads. The reader must then read again, not report the half-swapped
 //! checkpoint as corrupt, nor mix files of two checkpoints.
 
 use ovi_algo::config::Config;
-use ovi_algo::run::{create_run_dir, load_checkpoint, AnyLearner, Run, RunLock};
+use ovi_algo::run::{create_run_dir, load_checkpoint, read_state, AnyLearner, Run, RunLock};
 use ovi_algo::{overrides, presets};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -48,6 +48,12 @@ fn a_checkpoint_read_during_the_next_ones_swap_is_read_again() {
                     // Before the first checkpoint there is nothing to read.
                     Err(e) if seen.is_empty() && e.to_string().contains("no checkpoint") => {}
                     Err(e) => panic!("load {loads} failed while the run was writing: {e}"),
+                }
+                // The counters alone (what `ovi reproduce` checks of existing runs).
+                match read_state(&d) {
+                    Ok(state) => assert_eq!(state.t_env, state.last_ckpt_t, "{state:?}"),
+                    Err(e) if seen.is_empty() && e.to_string().contains("no checkpoint") => {}
+                    Err(e) => panic!("read_state failed while the run was writing: {e}"),
                 }
             }
             (loads, seen)

@@ -130,13 +130,16 @@ pub fn parse_state(path: &Path, text: &str) -> Result<RunState, RunError> {
 }
 
 /// The counters of the checkpoint in `dir`, verified against its checksums: an error
-/// (never `None`) when there is a checkpoint that cannot be read.
+/// (never `None`) when there is a checkpoint that cannot be read. Read again if the run
+/// swapped in its next checkpoint meanwhile ([`load_checkpoint_and_clock`]).
 pub fn read_state(dir: &Path) -> Result<RunState, RunError> {
-    let ck = checkpoint_to_load(dir)?;
-    checksum::verify(&ck)?;
-    let path = ck.join("state.json");
-    let text = fs::read_to_string(&path).map_err(io_err(&path))?;
-    parse_state(&path, &text)
+    read_unswapped(dir, || {
+        let ck = checkpoint_to_load(dir)?;
+        checksum::verify(&ck)?;
+        let path = ck.join("state.json");
+        let text = fs::read_to_string(&path).map_err(io_err(&path))?;
+        parse_state(&path, &text)
+    })
 }
 
 /// The path and text of a file of the checkpoint `ck` that older checkpoints lack (`None`
@@ -161,9 +164,11 @@ fn corrupt_at(path: &Path) -> impl Fn(String) -> RunError + '_ {
 /// The clock of the checkpoint in `dir`, verified against its checksums (`None` for
 /// checkpoints written before clocks were saved with them).
 pub fn read_clock(dir: &Path) -> Result<Option<RunClock>, RunError> {
-    let ck = checkpoint_to_load(dir)?;
-    checksum::verify(&ck)?;
-    clock_in(&ck)
+    read_unswapped(dir, || {
+        let ck = checkpoint_to_load(dir)?;
+        checksum::verify(&ck)?;
+        clock_in(&ck)
+    })
 }
 
 /// The clock of the checkpoint directory `ck`, whose checksums the caller has verified.
@@ -249,15 +254,24 @@ pub(crate) fn load_checkpoint_and_clock(
     dir: &Path,
     learner: &mut AnyLearner,
 ) -> Result<(RunState, Option<RunClock>, ReplayBuffer), RunError> {
-    // Another process (`ovi eval`, `ovi render`) may read a run's checkpoint while the
-    // run swaps in the next one, so that the reads see part of each. Every checkpoint has
-    // a manifest of its own (its `state.json` differs), so a manifest unchanged across
-    // the whole read means no swap came between; otherwise the read is done again.
+    read_unswapped(dir, || read_checkpoint(dir, learner))
+}
+
+/// `read()` of the checkpoint in `dir`, done again while the run swapped in its next
+/// checkpoint during it. Another process (`ovi eval`, `ovi render`, a second `ovi
+/// reproduce` checking its runs) may read a run's checkpoint while the run replaces it,
+/// so that the reads see part of each. Every checkpoint has a manifest of its own (its
+/// `state.json` differs), so a manifest unchanged across the whole read means no swap
+/// came between.
+fn read_unswapped<T>(
+    dir: &Path,
+    mut read: impl FnMut() -> Result<T, RunError>,
+) -> Result<T, RunError> {
     for _ in 0..READ_ATTEMPTS {
         let before = manifest_now(dir);
-        let read = read_checkpoint(dir, learner);
+        let r = read();
         if manifest_now(dir) == before {
-            return read;
+            return r;
         }
     }
     Err(RunError::Corrupt {
