@@ -28,7 +28,7 @@ fn sel() -> Selection {
 }
 
 fn run_all(runs: &[PlannedRun]) {
-    let out = execute(runs, 2, &|_, _| {});
+    let out = execute(runs, 2, 1, &|_, _| {});
     assert!(
         out.iter().all(|o| !matches!(o, Outcome::Failed(_))),
         "{out:?}"

@@ -92,9 +92,17 @@ pub fn recorded_wall_s(dir: &Path) -> Option<f64> {
 }
 
 /// Runs one planned run to the end (skipping, resuming or starting it), holding its
-/// directory's lock throughout. A run with a checkpoint is resumed or skipped, never
-/// restarted: a checkpoint that cannot be read is an error, and nothing is deleted.
-pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
+/// directory's lock throughout, with `threads` threads for each update (as `ovi train
+/// --threads`: the same update up to rounding, deterministic for a given count). A run
+/// with a checkpoint is resumed or skipped, never restarted: a checkpoint that cannot be
+/// read is an error, and nothing is deleted. Tabular OVI always runs on one thread.
+pub fn run_one(run: &PlannedRun, threads: usize) -> Result<Outcome, RunError> {
+    // Tabular OVI has no gradient step to split: it runs on one thread whatever is asked.
+    let threads = if run.config.learner.algo == crate::config::Algo::TabularOvi {
+        1
+    } else {
+        threads
+    };
     let lock = RunLock::acquire(&run.dir)?;
     if has_checkpoint(&run.dir) {
         let on_disk = crate::run::read_run_config(&run.dir)?;
@@ -109,23 +117,28 @@ pub fn run_one(run: &PlannedRun) -> Result<Outcome, RunError> {
             return Ok(Outcome::AlreadyDone);
         }
         let mut r = Run::resume(&run.dir)?;
+        r.set_threads(threads)?;
         r.run_to_end(&mut |_| {})?;
         return Ok(Outcome::Resumed);
     }
+    crate::run::AnyLearner::check_threads(&run.config.learner, threads)?;
     create_run_dir(&run.config, &lock, true)?;
     let mut r = Run::start(run.config.clone(), &run.dir)?;
+    r.set_threads(threads)?;
     r.run_to_end(&mut |_| {})?;
     Ok(Outcome::Completed)
 }
 
-/// Runs every planned run, `jobs` at a time; `on_done` is called as each finishes.
+/// Runs every planned run, `jobs` at a time, each update on `threads` threads (so
+/// `jobs × threads` cores are busy); `on_done` is called as each finishes.
 pub fn execute(
     runs: &[PlannedRun],
     jobs: usize,
+    threads: usize,
     on_done: &(dyn Fn(&PlannedRun, &Outcome) + Sync),
 ) -> Vec<Outcome> {
     in_order(runs, jobs, &|r| {
-        let out = run_one(r).unwrap_or_else(|e| Outcome::Failed(e.to_string()));
+        let out = run_one(r, threads).unwrap_or_else(|e| Outcome::Failed(e.to_string()));
         on_done(r, &out);
         out
     })

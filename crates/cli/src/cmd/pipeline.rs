@@ -30,9 +30,11 @@ pub fn run(exp: &Experiment, sel: &Selection, common: &Common) -> Result<(), Cli
         .out
         .clone()
         .unwrap_or_else(|| format!("runs/reproduce-{}", exp.name).into());
-    let jobs = common
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = common.threads as usize;
+    let jobs = common.jobs.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        (cores / threads).max(1)
+    });
     match &common.ledger {
         None => plain(exp, sel, common, &seeds, &out, jobs),
         Some(dir) => with_ledger(exp, sel, common, &seeds, &out, jobs, dir),
@@ -66,12 +68,12 @@ pub fn existing_error(e: PlanError) -> CliError {
 /// return a problem to report. Returns the failures.
 fn execute_runs(
     runs: &[PlannedRun],
-    jobs: usize,
+    (jobs, threads): (usize, usize),
     quiet: bool,
     then: &(dyn Fn(&PlannedRun) -> Result<String, String> + Sync),
 ) -> Vec<Failure> {
     let extra = Mutex::new(Vec::new());
-    let outcomes = execute(runs, jobs, &|r: &PlannedRun, o: &Outcome| {
+    let outcomes = execute(runs, jobs, threads, &|r: &PlannedRun, o: &Outcome| {
         let note = match o {
             Outcome::Failed(_) => Ok(String::new()),
             _ => then(r),
@@ -131,7 +133,8 @@ fn plain(
             out.display()
         );
     }
-    let f = execute_runs(&runs, jobs, common.quiet, &|_| Ok(String::new()));
+    let workers = (jobs, common.threads as usize);
+    let f = execute_runs(&runs, workers, common.quiet, &|_| Ok(String::new()));
     if !f.is_empty() {
         return Err(failed(&f));
     }
@@ -206,6 +209,7 @@ fn with_ledger(
         max_runs: common.max_runs.map(|m| m as usize),
         seconds: common.time_budget.as_deref().map(time_budget).transpose()?,
         jobs,
+        threads: common.threads as usize,
     };
     let taken = take(&state.missing, &costs, budget);
     let runs: Vec<PlannedRun> = taken.iter().map(|&k| state.missing[k].clone()).collect();
@@ -232,7 +236,7 @@ fn with_ledger(
         // invocation stopped before its last run (a session's end, Ctrl-C) leaves the
         // ledger's figure and results.json up to date with what it finished.
         let redraw = Mutex::new(());
-        execute_runs(&runs, jobs, common.quiet, &|r| {
+        execute_runs(&runs, (jobs, common.threads as usize), common.quiet, &|r| {
             let added = ledger
                 .add(exp, &r.group, r.seed, &r.dir, &sel.overrides)
                 .map(|p| format!(", added {}", p.display()))

@@ -29,9 +29,16 @@ pub struct Common {
     /// Output (work) directory (default `runs/reproduce-<experiment>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Runs at a time (default: the number of cores); each run is single-threaded.
+    /// Runs at a time (default: the number of cores, divided by `--threads`).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Threads for each run's update (1 ..= 64), as `ovi train --threads`: the same
+    /// update up to rounding, deterministic for a given count. One run on two threads
+    /// finishes in about half the wall time of one, for the same core-hours (tabular OVI
+    /// stays on one).
+    #[arg(long, default_value_t = 1,
+          value_parser = clap::value_parser!(u64).range(1..=64))]
+    pub threads: u64,
     /// Extra config overrides for every run (`--set learner.lr=1e-3`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
@@ -46,7 +53,8 @@ pub struct Common {
     #[arg(long, requires = "ledger", value_parser = clap::value_parser!(u64).range(1..))]
     pub max_runs: Option<u64>,
     /// With `--ledger`: run only the missing runs estimated to finish within this wall
-    /// time (`2h`, `90m`, `1h30m`, `600s`) at `--jobs` runs at a time.
+    /// time (`2h`, `90m`, `1h30m`, `600s`) at `--jobs` runs at a time, each taking its
+    /// estimated core-seconds divided by `--threads`.
     #[arg(long, requires = "ledger", value_name = "DURATION")]
     pub time_budget: Option<String>,
     /// With `--ledger`: print what is there and what is missing, and run nothing.

@@ -476,7 +476,7 @@ fn run_local(
     let statuses = Mutex::new(statuses);
     let index_of = |r: &SweepRun| plan.runs.iter().position(|q| q.dir == r.dir);
     let write_error = Mutex::new(None);
-    let outcomes = execute(&plan.runs, jobs, &|r: &SweepRun, o: &Outcome| {
+    let outcomes = execute(&plan.runs, jobs, 1, &|r: &SweepRun, o: &Outcome| {
         if !quiet {
             match o {
                 Outcome::Failed(e) => eprintln!("  failed  {}: {e}", r.label),

@@ -51,12 +51,17 @@ pub struct Budget {
     pub seconds: Option<f64>,
     /// Runs at a time.
     pub jobs: usize,
+    /// Threads of each run's update: a run's wall time is taken as its core-seconds over
+    /// these (0 counts as 1). The ledger's core-seconds of runs on several threads
+    /// include what the threads lose to each other, so this is close, not exact.
+    pub threads: usize,
 }
 
 /// The runs to take, in the order to run them: seed by seed (every group's seed 0 first,
 /// so the figure gets all algorithms early), each taken only if it fits. With a time
 /// budget, runs are placed on the `jobs` workers as a list scheduler would (each on the
-/// least-loaded one) and taken if that worker still finishes within the budget.
+/// least-loaded one) and taken if that worker still finishes within the budget, each run
+/// taking its cost (core-seconds) over the budget's threads.
 pub fn take(runs: &[PlannedRun], costs: &[f64], budget: Budget) -> Vec<usize> {
     let mut order: Vec<usize> = (0..runs.len()).collect();
     order.sort_by_key(|&k| (runs[k].seed, k));
@@ -72,10 +77,11 @@ pub fn take(runs: &[PlannedRun], costs: &[f64], budget: Budget) -> Vec<usize> {
             .enumerate()
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .expect("a worker");
-        if budget.seconds.is_some_and(|s| load + costs[k] > s) {
+        let wall = costs[k] / budget.threads.max(1) as f64;
+        if budget.seconds.is_some_and(|s| load + wall > s) {
             continue;
         }
-        loads[w] = load + costs[k];
+        loads[w] = load + wall;
         taken.push(k);
     }
     taken
@@ -123,6 +129,27 @@ mod tests {
         );
         let none = take(&runs, &[10.0; 6], timed);
         assert!(none.is_empty());
+        // One worker on two threads, 2.4 s: a 3-core-second run takes 1.5 s of wall
+        // time, so it fits beside one 1-core-second run (0.5 s) but not two; on one
+        // thread it does not fit at all, and two 1-second runs take its place.
+        let threaded = Budget {
+            seconds: Some(2.4),
+            jobs: 1,
+            threads: 2,
+            ..Budget::default()
+        };
+        assert_eq!(
+            take(&runs, &[3.0, 1.0, 1.0, 1.0, 1.0, 1.0], threaded),
+            [0, 3]
+        );
+        let one_thread = Budget {
+            threads: 1,
+            ..threaded
+        };
+        assert_eq!(
+            take(&runs, &[3.0, 1.0, 1.0, 1.0, 1.0, 1.0], one_thread),
+            [3, 1]
+        );
     }
 
     #[test]
