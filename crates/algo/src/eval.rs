@@ -9,7 +9,7 @@ use crate::learner::ovi::instructor_in_dim;
 use crate::run::AnyLearner;
 use crate::runner::{run_episode, EpisodeStats};
 use crate::seeds::{self, Stream};
-use ovi_envs::{Env, EnvConfig, EnvError};
+use ovi_envs::{Env, EnvConfig, EnvError, KindStats};
 use ovi_mixers::{Instructor, RnnAgent};
 use ovi_nn::{Bound, ParamStore};
 use ovi_tape::{Mat, Tape, Var};
@@ -26,15 +26,9 @@ pub struct EvalSummary {
     pub return_se: f64,
     /// Mean episode length.
     pub ep_length_mean: f64,
-    /// Mean captures (predator–prey only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub captures_mean: Option<f64>,
-    /// Mean mis-captures (predator–prey only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub mis_captures_mean: Option<f64>,
-    /// Fraction of battles won (SMAC-lite only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub win_rate: Option<f64>,
+    /// The environment's own statistics (captures, win rate).
+    #[serde(flatten)]
+    pub env_stats: KindStats,
 }
 
 /// Runs `episodes` greedy episodes of `env` (built from `env_cfg`, whose kind decides
@@ -68,16 +62,17 @@ pub fn evaluate(
     } else {
         0.0
     };
-    let pred_prey = matches!(env_cfg, EnvConfig::PredPrey(_));
     Ok(EvalSummary {
         episodes,
         return_mean: m,
         return_se: (var / n).sqrt(),
         ep_length_mean: mean(&|s| s.len as f64),
-        captures_mean: pred_prey.then(|| mean(&|s| s.info.captures as f64)),
-        mis_captures_mean: pred_prey.then(|| mean(&|s| s.info.mis_captures as f64)),
-        win_rate: matches!(env_cfg, EnvConfig::Smaclite(_))
-            .then(|| mean(&|s| s.info.battle_won as u8 as f64)),
+        env_stats: KindStats::of(
+            env_cfg,
+            mean(&|s| s.info.captures as f64),
+            mean(&|s| s.info.mis_captures as f64),
+            mean(&|s| s.info.battle_won as u8 as f64),
+        ),
     })
 }
 
@@ -267,16 +262,16 @@ mod tests {
 
     #[test]
     fn only_the_environments_own_statistics_are_reported() {
-        let s = summary("smaclite-3m/qmix");
+        let s = summary("smaclite-3m/qmix").env_stats;
         assert!(s.win_rate.is_some());
         assert!(s.captures_mean.is_none() && s.mis_captures_mean.is_none());
-        let p = summary("pred-prey/qmix");
+        let p = summary("pred-prey/qmix").env_stats;
         assert!(p.win_rate.is_none());
         assert!(p.captures_mean.is_some() && p.mis_captures_mean.is_some());
-        let m = summary("matrix-ovi/qmix");
-        assert!(m.win_rate.is_none() && m.captures_mean.is_none());
+        let m = summary("matrix-ovi/qmix").env_stats;
+        assert_eq!(m, KindStats::default());
         // In `ovi eval`'s JSON a statistic of another environment is absent, not 0.
-        let json = serde_json::to_value(&s).unwrap();
+        let json = serde_json::to_value(summary("smaclite-3m/qmix")).unwrap();
         assert!(json.get("captures_mean").is_none() && json["win_rate"].is_number());
     }
 }

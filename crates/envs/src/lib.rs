@@ -76,5 +76,5 @@ pub use matrix::MatrixGame;
 pub use payoff::{Nested, Payoff};
 pub use pred_prey::{Action, Occupant, Pos, PredPrey};
 pub use presets::{preset, preset_toml, PRESET_NAMES};
-pub use rollout::{episode_seed, rollout, Policy, RandomPolicy, RolloutSummary};
+pub use rollout::{episode_seed, rollout, KindStats, Policy, RandomPolicy, RolloutSummary};
 pub use smaclite::{FocusFirePolicy, SmacLite, SmacliteConfig};

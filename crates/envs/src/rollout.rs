@@ -8,8 +8,37 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
 
+use crate::config::EnvConfig;
 use crate::env::Env;
 use crate::error::EnvError;
+
+/// The statistics that only one kind of environment has, each present only for its
+/// kind (as in the training log): predator–prey's captures and mis-captures, SMAC-lite's
+/// win rate. Flattened into the JSON of `ovi rollout` and `ovi eval`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct KindStats {
+    /// Mean captures per episode (predator–prey).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub captures_mean: Option<f64>,
+    /// Mean mis-captures (punished lone catches) per episode (predator–prey).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mis_captures_mean: Option<f64>,
+    /// Fraction of episodes won (SMAC-lite's `battle_won`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub win_rate: Option<f64>,
+}
+
+impl KindStats {
+    /// Keeps, of the three means, those that `cfg`'s kind of environment has.
+    pub fn of(cfg: &EnvConfig, captures: f64, mis_captures: f64, win_rate: f64) -> KindStats {
+        let pred_prey = matches!(cfg, EnvConfig::PredPrey(_));
+        KindStats {
+            captures_mean: pred_prey.then_some(captures),
+            mis_captures_mean: pred_prey.then_some(mis_captures),
+            win_rate: matches!(cfg, EnvConfig::Smaclite(_)).then_some(win_rate),
+        }
+    }
+}
 
 /// Chooses a joint action from the environment's current observations and masks.
 pub trait Policy {

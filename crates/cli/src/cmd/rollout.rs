@@ -12,7 +12,9 @@
 //! length, for predator–prey the mean numbers of captures and mis-captures (lone catches
 //! punished by the mis-capture reward), and for SMAC-lite the win rate.
 
-use ovi_envs::{rollout, EnvConfig, FocusFirePolicy, Policy, RandomPolicy, RolloutSummary};
+use ovi_envs::{
+    rollout, EnvConfig, FocusFirePolicy, KindStats, Policy, RandomPolicy, RolloutSummary,
+};
 use serde::Serialize;
 
 use crate::CliError;
@@ -107,15 +109,9 @@ pub struct Report {
     pub episode_length_mean: f64,
     /// Fraction of episodes cut by the time limit.
     pub truncated_fraction: f64,
-    /// Predator–prey only: mean captures per episode.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub captures_mean: Option<f64>,
-    /// Predator–prey only: mean mis-captures (punished lone catches) per episode.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub mis_captures_mean: Option<f64>,
-    /// SMAC-lite only: the fraction of episodes won (`battle_won`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub win_rate: Option<f64>,
+    /// The environment's own statistics (captures, win rate).
+    #[serde(flatten)]
+    pub env_stats: KindStats,
 }
 
 /// The policy's seed, kept apart from the episode seeds derived from the same `--seed`.
@@ -136,8 +132,6 @@ pub fn report(args: &Args) -> Result<Report, CliError> {
     let mut policy = args.policy.build(&config, args.seed)?;
     let summary: RolloutSummary = rollout(env.as_mut(), policy.as_mut(), args.episodes, args.seed)
         .map_err(|e| CliError::Other(anyhow::anyhow!("rollout failed: {e}")))?;
-    let is_pred_prey = matches!(config, EnvConfig::PredPrey(_));
-    let is_smaclite = matches!(config, EnvConfig::Smaclite(_));
     let spec = env.spec();
     Ok(Report {
         env: args.env.clone(),
@@ -155,9 +149,12 @@ pub fn report(args: &Args) -> Result<Report, CliError> {
         return_max: summary.return_max,
         episode_length_mean: summary.episode_length_mean,
         truncated_fraction: summary.truncated_fraction,
-        captures_mean: is_pred_prey.then_some(summary.captures_mean),
-        mis_captures_mean: is_pred_prey.then_some(summary.mis_captures_mean),
-        win_rate: is_smaclite.then_some(summary.win_rate),
+        env_stats: KindStats::of(
+            &config,
+            summary.captures_mean,
+            summary.mis_captures_mean,
+            summary.win_rate,
+        ),
     })
 }
 
