@@ -16,12 +16,12 @@ fn args(env: &str, episodes: usize, seed: u64) -> Args {
 fn rollout_on_pred_prey_reports_captures_and_mis_captures() {
     let r = report(&args("pred-prey", 20, 3)).unwrap();
     assert_eq!((r.kind, r.episodes), ("pred_prey", 20));
-    assert!(r.captures_mean.is_some() && r.mis_captures_mean.is_some());
+    assert!(r.env_stats.captures_mean.is_some() && r.env_stats.mis_captures_mean.is_some());
     assert!(r.return_max <= 40.0);
     assert!(r.episode_length_mean >= 1.0 && r.episode_length_mean <= 200.0);
     assert!(r.return_stderr.unwrap() >= 0.0);
     // Random predators mostly catch alone: mis-captures dominate.
-    assert!(r.mis_captures_mean.unwrap() > r.captures_mean.unwrap());
+    assert!(r.env_stats.mis_captures_mean.unwrap() > r.env_stats.captures_mean.unwrap());
 }
 
 #[test]
@@ -37,7 +37,7 @@ fn rollout_on_the_matrix_game_averages_the_payoff_table() {
     // Uniform joint actions: the expected return is the table mean, −28/9 ≈ −3.11.
     let r = report(&args("matrix-ovi", 4000, 0)).unwrap();
     assert_eq!(r.episode_length_mean, 1.0);
-    assert!(r.captures_mean.is_none());
+    assert!(r.env_stats.captures_mean.is_none());
     let se = r.return_stderr.unwrap();
     assert!((r.return_mean + 28.0 / 9.0).abs() < 4.0 * se, "{r:?}");
     let one = report(&args("matrix-qtran", 1, 0)).unwrap();
