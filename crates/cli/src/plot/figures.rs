@@ -88,6 +88,27 @@ fn map_panels<'a>(
         }
     }
     let columns = maps.len().clamp(1, 3);
+    // One legend entry per algorithm: where the seed counts differ, each algorithm's
+    // label gives the range of its counts over the maps (`qmix-ovi (1–2 seeds)`).
+    let label = |group: &str| {
+        let algo = algorithm_of(group);
+        if !differ {
+            return algo.to_string();
+        }
+        let counts: Vec<usize> = results
+            .groups
+            .iter()
+            .filter(|g| algorithm_of(&g.name) == algo && !g.runs.is_empty())
+            .map(|g| g.runs.len())
+            .collect();
+        let lo = counts.iter().copied().min().unwrap_or(0);
+        let hi = counts.iter().copied().max().unwrap_or(0);
+        match (lo == hi, hi == 1) {
+            (true, true) => format!("{algo} (1 seed)"),
+            (true, false) => format!("{algo} ({hi} seeds)"),
+            (false, _) => format!("{algo} ({lo}–{hi} seeds)"),
+        }
+    };
     let row = |metric: &'a Metric, results: &Results| {
         let mut row: Vec<Panel<'a>> = maps
             .iter()
@@ -99,7 +120,7 @@ fn map_panels<'a>(
                 Panel {
                     name: format!("map {m}"),
                     axes: steps_axes(metric),
-                    series: series_of(of_map, |g| algorithm_of(g).to_string(), differ),
+                    series: series_of(of_map, label, false),
                 }
             })
             .collect();
@@ -311,6 +332,30 @@ mod tests {
         // Without a second metric, one row.
         let (grid, _) = map_panels(&TEST_WIN_RATE, &r, None, false);
         assert_eq!(grid.len(), 2);
+    }
+
+    #[test]
+    fn an_algorithm_with_different_seed_counts_per_map_keeps_one_label_and_colour() {
+        use ovi_algo::experiment::table::TEST_WIN_RATE;
+        let r = results(vec![
+            group("5m_vs_6m/qmix", 2),
+            group("5m_vs_6m/qmix-ovi", 1),
+            group("3s_vs_5z/qmix", 2),
+            group("3s_vs_5z/qmix-ovi", 2),
+        ]);
+        let (_, differ) = seed_counts(&r);
+        let (grid, _) = map_panels(&TEST_WIN_RATE, &r, None, differ);
+        let labels: Vec<Vec<&str>> = grid
+            .iter()
+            .map(|p| p.series.iter().map(|s| s.label.as_str()).collect())
+            .collect();
+        let both = ["qmix (2 seeds)", "qmix-ovi (1–2 seeds)"];
+        assert_eq!(labels, [both, both]);
+        // And a note never splits an algorithm's colour.
+        let c = super::super::colours(&["qmix-ovi (1 seed)", "qmix-ovi (2 seeds)", "qmix"]);
+        assert_eq!(c[0], c[1]);
+        assert_eq!(c, super::super::colours(&["qmix-ovi", "qmix-ovi", "qmix"]));
+        assert_eq!(c[2], super::super::palette::colour("qmix", 0));
     }
 
     #[test]

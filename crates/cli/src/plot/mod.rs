@@ -52,18 +52,18 @@ pub(crate) fn err(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> String + '_
     move |e| format!("{}: {e}", path.display())
 }
 
-/// The colour of every label: its algorithm's when the algorithms are all different,
-/// else one colour per label in order. A parenthesised note after the name
-/// (`qmix-ovi (1 seed)`) does not change the colour.
+/// The colour of every label: its algorithm's when no two labels of different names
+/// share an algorithm (grid points `qmix-ovi@beta=0.1` and `qmix-ovi@beta=0.3` do), else
+/// one colour per label in order. A parenthesised note after the name (`qmix-ovi (1
+/// seed)`) does not change the colour.
 pub fn colours(labels: &[&str]) -> Vec<RGBColor> {
-    let algos: Vec<&str> = labels
+    let names: Vec<&str> = labels
         .iter()
-        .map(|l| algorithm_of(l.split(" (").next().unwrap_or(l)))
+        .map(|l| l.split(" (").next().unwrap_or(l))
         .collect();
-    let distinct = algos
-        .iter()
-        .enumerate()
-        .all(|(k, a)| !algos[..k].contains(a));
+    let algos: Vec<&str> = names.iter().map(|n| algorithm_of(n)).collect();
+    let distinct =
+        (0..algos.len()).all(|k| (0..k).all(|j| algos[j] != algos[k] || names[j] == names[k]));
     algos
         .iter()
         .enumerate()
