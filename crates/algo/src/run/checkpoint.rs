@@ -131,7 +131,7 @@ pub fn parse_state(path: &Path, text: &str) -> Result<RunState, RunError> {
 
 /// The counters of the checkpoint in `dir`, verified against its checksums: an error
 /// (never `None`) when there is a checkpoint that cannot be read. Read again if the run
-/// swapped in its next checkpoint meanwhile ([`load_checkpoint_and_clock`]).
+/// swapped in its next checkpoint meanwhile, as [`load_checkpoint`] does.
 pub fn read_state(dir: &Path) -> Result<RunState, RunError> {
     read_unswapped(dir, || {
         let ck = checkpoint_to_load(dir)?;

@@ -34,8 +34,8 @@ pub struct Common {
     pub jobs: Option<usize>,
     /// Threads for each run's update (1 ..= 64), as `ovi train --threads`: the same
     /// update up to rounding, deterministic for a given count. One run on two threads
-    /// finishes in about half the wall time of one, for the same core-hours (tabular OVI
-    /// stays on one).
+    /// ran 1.8–1.9 times as fast as on one (`docs/07-performance.md`), for a little more
+    /// core-time (tabular OVI stays on one).
     #[arg(long, default_value_t = 1,
           value_parser = clap::value_parser!(u64).range(1..=64))]
     pub threads: u64,
