@@ -33,7 +33,7 @@ pub struct Common {
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Threads for each run's update (1 ..= 64), as `ovi train --threads`: the same
-    /// update up to rounding, deterministic for a given count. One run on two threads
+    /// update up to rounding, deterministic for a given count. A run's updates on two threads
     /// ran 1.8–1.9 times as fast as on one (`docs/07-performance.md`), for a little more
     /// core-time (tabular OVI stays on one).
     #[arg(long, default_value_t = 1,
