@@ -3,7 +3,7 @@
 use super::bars::{seed_final_panels, seed_finals, BarPanel, Bars};
 use super::{curves, panels, Axes, Panel, Series};
 use ovi_algo::experiment::table::{algorithm_of, map_of, Experiment, Figure, Metric};
-use ovi_algo::experiment::Results;
+use ovi_algo::experiment::{GroupResult, Results};
 use std::path::{Path, PathBuf};
 
 /// The figure's file name in a results directory.
@@ -14,26 +14,34 @@ pub const FIGURE: &str = "figure.svg";
 /// entry names its own count (`qmix-ovi (1 seed)`), so a curve from fewer seeds is not
 /// read under a title that counts the most any algorithm has.
 fn seed_counts(results: &Results) -> (String, bool) {
-    let counts: Vec<usize> = results
-        .groups
-        .iter()
+    let (lo, hi) = count_range(results.groups.iter());
+    (seeds(lo, hi), lo != hi)
+}
+
+/// The fewest and most runs of the groups that have any (`(0, 0)` for none).
+fn count_range<'a>(groups: impl Iterator<Item = &'a GroupResult>) -> (usize, usize) {
+    groups
         .map(|g| g.runs.len())
         .filter(|&n| n > 0)
-        .collect();
-    let lo = counts.iter().copied().min().unwrap_or(0);
-    let hi = counts.iter().copied().max().unwrap_or(0);
-    let plural = if hi == 1 { "" } else { "s" };
-    if lo == hi {
-        (format!("{hi} seed{plural}"), false)
-    } else {
-        (format!("{lo}–{hi} seeds"), true)
+        .fold(None, |r: Option<(usize, usize)>, n| {
+            Some(r.map_or((n, n), |(lo, hi)| (lo.min(n), hi.max(n))))
+        })
+        .unwrap_or((0, 0))
+}
+
+/// `1 seed`, `3 seeds`, `1–3 seeds`.
+fn seeds(lo: usize, hi: usize) -> String {
+    match (lo == hi, hi == 1) {
+        (true, true) => "1 seed".to_string(),
+        (true, false) => format!("{hi} seeds"),
+        (false, _) => format!("{lo}–{hi} seeds"),
     }
 }
 
 /// A legend label with the group's seed count, when the figure's groups differ in it.
 fn with_count(label: String, runs: usize, differ: bool) -> String {
     if differ {
-        format!("{label} ({runs} seed{})", if runs == 1 { "" } else { "s" })
+        format!("{label} ({})", seeds(runs, runs))
     } else {
         label
     }
@@ -95,19 +103,12 @@ fn map_panels<'a>(
         if !differ {
             return algo.to_string();
         }
-        let counts: Vec<usize> = results
+        let of_algo = results
             .groups
             .iter()
-            .filter(|g| algorithm_of(&g.name) == algo && !g.runs.is_empty())
-            .map(|g| g.runs.len())
-            .collect();
-        let lo = counts.iter().copied().min().unwrap_or(0);
-        let hi = counts.iter().copied().max().unwrap_or(0);
-        match (lo == hi, hi == 1) {
-            (true, true) => format!("{algo} (1 seed)"),
-            (true, false) => format!("{algo} ({hi} seeds)"),
-            (false, _) => format!("{algo} ({lo}–{hi} seeds)"),
-        }
+            .filter(|g| algorithm_of(&g.name) == algo);
+        let (lo, hi) = count_range(of_algo);
+        format!("{algo} ({})", seeds(lo, hi))
     };
     let row = |metric: &'a Metric, results: &Results| {
         let mut row: Vec<Panel<'a>> = maps
