@@ -125,6 +125,14 @@ fn reproduce_with_a_ledger_runs_only_what_is_missing_and_draws_from_the_ledger()
         );
     }
     assert_eq!(results["missing"], 0);
+    // The command as a reader types it, whatever path the binary ran from, and the
+    // commit of the binary that drew.
+    let command = results["command"].as_str().unwrap();
+    assert!(
+        command.starts_with("ovi reproduce matrix-game "),
+        "{command}"
+    );
+    assert!(!results["commit"].as_str().unwrap().is_empty(), "{results}");
     let svg = std::fs::read_to_string(exp.join("figure.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("qmix") && svg.contains("Matrix game"));
 

@@ -6,7 +6,7 @@
 
 use crate::cmd::eval::format_tables;
 use crate::cmd::ledger::{print_status, time_budget};
-use crate::cmd::reproduce::{machine, Common};
+use crate::cmd::reproduce::{invocation, machine, Common};
 use crate::plot::figures;
 use crate::CliError;
 use ovi_algo::eval::matrix_tables;
@@ -364,7 +364,8 @@ fn write_results(
         "title": exp.title,
         "seeds": seeds.len(),
         "machine": machine(),
-        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "command": invocation(),
+        "commit": ovi_algo::experiment::ledger::info::git_commit(),
     });
     for (k, v) in head
         .as_object()

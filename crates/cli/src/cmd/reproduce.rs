@@ -258,6 +258,16 @@ fn payoff_override(path: &Path) -> Result<String, CliError> {
     Ok(format!("{}={payoff}", keys::PAYOFF))
 }
 
+/// The command line that wrote a results file, as a reader would type it: `ovi` and the
+/// arguments, whatever path the binary was started from (`target/release/ovi`, a copy
+/// named after its commit). The binary's commit is recorded beside it.
+pub fn invocation() -> String {
+    std::iter::once("ovi".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// The machine the results were measured on.
 pub fn machine() -> serde_json::Value {
     let m = ovi_algo::experiment::ledger::info::Machine::here();

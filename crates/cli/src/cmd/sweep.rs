@@ -336,7 +336,7 @@ fn write_sweep_json(out: &Path, plan: &Plan, statuses: &[&str]) -> Result<(), Cl
                 status: statuses[k],
             })
             .collect(),
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: super::reproduce::invocation(),
     };
     let text = serde_json::to_string_pretty(&doc).expect("json") + "\n";
     write(&out.join(SWEEP_JSON), text.as_bytes())
