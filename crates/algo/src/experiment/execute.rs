@@ -91,18 +91,23 @@ pub fn recorded_wall_s(dir: &Path) -> Option<f64> {
     v.get("wall_s")?.as_f64()
 }
 
+/// The threads a run's update takes when `threads` are asked for: tabular OVI has no
+/// gradient step to split and runs on one thread whatever is asked.
+pub fn update_threads(config: &crate::config::Config, threads: usize) -> usize {
+    if config.learner.algo == crate::config::Algo::TabularOvi {
+        1
+    } else {
+        threads
+    }
+}
+
 /// Runs one planned run to the end (skipping, resuming or starting it), holding its
 /// directory's lock throughout, with `threads` threads for each update (as `ovi train
 /// --threads`: the same update up to rounding, deterministic for a given count). A run
 /// with a checkpoint is resumed or skipped, never restarted: a checkpoint that cannot be
 /// read is an error, and nothing is deleted. Tabular OVI always runs on one thread.
 pub fn run_one(run: &PlannedRun, threads: usize) -> Result<Outcome, RunError> {
-    // Tabular OVI has no gradient step to split: it runs on one thread whatever is asked.
-    let threads = if run.config.learner.algo == crate::config::Algo::TabularOvi {
-        1
-    } else {
-        threads
-    };
+    let threads = update_threads(&run.config, threads);
     let lock = RunLock::acquire(&run.dir)?;
     if has_checkpoint(&run.dir) {
         let on_disk = crate::run::read_run_config(&run.dir)?;

@@ -19,7 +19,8 @@ pub mod table;
 
 pub use collect::{collect, curve, read_metrics, Member};
 pub use execute::{
-    checkpoint_state, execute, failures, run_one, run_status, Failure, Outcome, RunStatus,
+    checkpoint_state, execute, failures, run_one, run_status, update_threads, Failure, Outcome,
+    RunStatus,
 };
 pub use grid::{expand, grid_points, GridAxis, GridError, GridPoint};
 pub use plan::{plan_groups, resolve, Group, PlanError, PlannedRun};

@@ -2,6 +2,7 @@
 
 pub mod aggregate;
 pub mod bench_train;
+pub mod emit;
 pub mod eval;
 pub mod grads;
 pub mod ledger;

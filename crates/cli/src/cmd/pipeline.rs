@@ -4,6 +4,7 @@
 //! With `--ledger`, only the runs the ledger lacks are planned, each is added to it as
 //! it finishes, and the results are those of everything the ledger holds.
 
+use crate::cmd::emit::Jobs;
 use crate::cmd::eval::format_tables;
 use crate::cmd::ledger::{print_status, time_budget};
 use crate::cmd::reproduce::{invocation, machine, Common};
@@ -15,9 +16,10 @@ use ovi_algo::experiment::ledger::Ledger;
 use ovi_algo::experiment::plan::check_existing;
 use ovi_algo::experiment::table::{Experiment, ExperimentError, Print, SelectError, Selection};
 use ovi_algo::experiment::{
-    collect, execute, failures, Failure, Member, Outcome, PlanError, PlannedRun, Results,
+    collect, execute, failures, update_threads, Failure, Member, Outcome, PlanError, PlannedRun,
+    Results,
 };
-use ovi_algo::run::{load_checkpoint, AnyLearner};
+use ovi_algo::run::{create_run_dir, load_checkpoint, AnyLearner, RunLock};
 use ovi_envs::EnvConfig;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -123,6 +125,9 @@ fn plain(
 ) -> Result<(), CliError> {
     let runs = exp.plan(sel, seeds, out).map_err(plan_error)?;
     check_existing(&runs).map_err(existing_error)?;
+    if !common.emit.is_empty() {
+        return emit_jobs(exp, &runs, common, out);
+    }
     std::fs::create_dir_all(out).map_err(|e| other(format!("{}: {e}", out.display())))?;
     if !common.quiet {
         eprintln!(
@@ -150,6 +155,69 @@ fn plain(
     let c = Collected::of(exp, |key| collect(&members, key))?;
     report(exp, &c, seeds, out, out, common.quiet, json!({}))
 }
+
+/// `--emit`: creates each run's directory with its `config.toml` and writes the job
+/// files that run them (`crates/cli/src/cmd/emit.rs`), instead of running them. The same
+/// command without `--emit` then finds them finished (or resumes what a job left) and
+/// adds them to the ledger.
+fn emit_jobs(
+    exp: &Experiment,
+    runs: &[PlannedRun],
+    common: &Common,
+    out: &Path,
+) -> Result<(), CliError> {
+    if runs.is_empty() {
+        eprintln!("ovi: no runs to write jobs for");
+        return Ok(());
+    }
+    std::fs::create_dir_all(out).map_err(|e| other(format!("{}: {e}", out.display())))?;
+    for r in runs {
+        if !r.dir.join("config.toml").exists() {
+            let lock = RunLock::acquire(&r.dir).map_err(crate::cmd::train::run_error)?;
+            create_run_dir(&r.config, &lock, true).map_err(crate::cmd::train::run_error)?;
+        }
+    }
+    let abs = |p: &Path| {
+        p.canonicalize()
+            .map_err(|e| other(format!("{}: {e}", p.display())))
+    };
+    let out = abs(out)?;
+    let exe = std::env::current_exe()
+        .map_err(|e| other(format!("the path of this ovi executable: {e}")))?;
+    let jobs = Jobs {
+        exe: &exe,
+        out: &out,
+        runs: runs.iter().map(|r| abs(&r.dir)).collect::<Result<_, _>>()?,
+        threads: runs
+            .iter()
+            .map(|r| update_threads(&r.config, common.threads as usize))
+            .collect(),
+        name: &format!("ovi-{}", exp.name),
+        origin: format!(
+            "Written by `ovi reproduce {}` for {}: task k runs the k-th run below",
+            exp.name,
+            out.display()
+        ),
+        limit: common.jobs.map(|j| j as u64),
+        sbatch: &common.sbatch,
+    };
+    for line in jobs.write(&common.emit, SBATCH)? {
+        eprintln!("{line}");
+    }
+    eprintln!(
+        "ovi: {} runs to run; when they have finished, the same command without --emit {}",
+        runs.len(),
+        if common.ledger.is_some() {
+            "adds them to the ledger and draws the figure"
+        } else {
+            "collects them and draws the figure"
+        }
+    );
+    Ok(())
+}
+
+/// The Slurm job array `ovi reproduce --emit slurm` writes into the work directory.
+pub const SBATCH: &str = "reproduce.sbatch";
 
 /// An experiment's results: of its metric and, when its figure draws one, of a second
 /// (SMAC-lite's test return under its win rate).
@@ -216,18 +284,26 @@ fn with_ledger(
     if !common.quiet {
         let hours = taken.iter().map(|&k| costs[k]).fold(0.0, |a, b| a + b) / 3600.0;
         eprintln!(
-            "ovi: the ledger {} holds {} of {} runs of {}; running {} of the {} missing \
+            "ovi: the ledger {} holds {} of {} runs of {}; {} {} of the {} missing \
              (~{hours:.2} core-hours), {jobs} at a time, in {}",
             dir.display(),
             state.wanted.len() - state.missing.len(),
             state.wanted.len(),
             exp.name,
+            if common.emit.is_empty() {
+                "running"
+            } else {
+                "writing jobs for"
+            },
             runs.len(),
             state.missing.len(),
             out.display()
         );
     }
     check_existing(&runs).map_err(existing_error)?;
+    if !common.emit.is_empty() {
+        return emit_jobs(exp, &runs, common, out);
+    }
     let f = if runs.is_empty() {
         Vec::new()
     } else {

@@ -4,6 +4,7 @@
 //! execute, collect, print, write `results.json` and the figure — is one pipeline
 //! ([`crate::cmd::pipeline`]), with or without a results ledger (`--ledger`).
 
+use crate::cmd::emit::Emit;
 use crate::cmd::pipeline;
 use crate::CliError;
 use ovi_algo::experiment::keys;
@@ -29,7 +30,8 @@ pub struct Common {
     /// Output (work) directory (default `runs/reproduce-<experiment>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Runs at a time (default: the number of cores, divided by `--threads`).
+    /// Runs at a time (default: the number of cores, divided by `--threads`; with `--emit
+    /// slurm`, the job array's limit of tasks at a time, default none).
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Threads for each run's update (1 ..= 64), as `ovi train --threads`: the same
@@ -60,6 +62,22 @@ pub struct Common {
     /// With `--ledger`: print what is there and what is missing, and run nothing.
     #[arg(long, requires = "ledger")]
     pub status: bool,
+    /// Write job files for the runs instead of running them (repeatable): `slurm` writes
+    /// `OUT/reproduce.sbatch`, a job array of one task per run (`--jobs` limits the tasks
+    /// at a time); `commands` writes `OUT/commands.txt`, one `ovi train` per line. When
+    /// the jobs have finished, the same command without `--emit` adds them to the ledger
+    /// and draws the figure.
+    #[arg(long, value_enum, conflicts_with = "status")]
+    pub emit: Vec<Emit>,
+    /// An extra `#SBATCH` option for `reproduce.sbatch` (repeatable):
+    /// `--sbatch=--time=4:00:00`.
+    #[arg(
+        long = "sbatch",
+        value_name = "OPTION",
+        allow_hyphen_values = true,
+        requires = "emit"
+    )]
+    pub sbatch: Vec<String>,
 }
 
 /// The experiments.

@@ -9,6 +9,7 @@
 //! partial ones from their checkpoints; runs are deterministic, so where a run was
 //! executed never changes its `metrics.jsonl`.
 
+use crate::cmd::emit::{Emit, Jobs};
 use crate::cmd::pipeline::existing_error;
 use crate::cmd::train::resolve_config;
 use crate::CliError;
@@ -76,24 +77,10 @@ pub enum Where {
     Local,
 }
 
-/// What `--emit` writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Emit {
-    /// `sweep.sbatch`: a Slurm job array with one task per run.
-    Slurm,
-    /// `commands.txt`: one `ovi train` command per line (GNU parallel, any scheduler).
-    Commands,
-}
-
 /// The file names inside a sweep directory.
 pub const SWEEP_JSON: &str = "sweep.json";
 /// The Slurm job array.
 pub const SBATCH: &str = "sweep.sbatch";
-/// One command per run.
-pub const COMMANDS: &str = "commands.txt";
-/// The folder of the Slurm tasks' logs (outside the run directories, which a starting
-/// run clears).
-pub const SLURM_LOGS: &str = "slurm";
 
 /// A sweep, expanded: its grid, points and runs.
 struct Plan {
@@ -144,33 +131,21 @@ pub fn run(args: Args) -> Result<(), CliError> {
     ));
     let exe = std::env::current_exe()
         .map_err(|e| CliError::Other(anyhow::anyhow!("the path of this ovi executable: {e}")))?;
-    for e in &args.emit {
-        let (name, text) = match e {
-            Emit::Slurm => (
-                SBATCH,
-                sbatch_script(&exe, &out, &plan, args.jobs, &args.sbatch),
-            ),
-            Emit::Commands => (COMMANDS, commands(&exe, &out, &plan)),
-        };
-        if e == &Emit::Slurm {
-            // Slurm opens a task's log before the task runs: the folder must exist.
-            let logs = out.join(SLURM_LOGS);
-            std::fs::create_dir_all(&logs)
-                .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", logs.display())))?;
-        }
-        let path = out.join(name);
-        write(&path, text.as_bytes())?;
-        if e == &Emit::Slurm {
-            say(format!(
-                "ovi: wrote {} (submit: sbatch {0})",
-                path.display()
-            ));
-        } else {
-            say(format!(
-                "ovi: wrote {} (e.g. parallel -j 4 < {0})",
-                path.display()
-            ));
-        }
+    let jobs = Jobs {
+        exe: &exe,
+        out: &out,
+        runs: plan.rel.iter().map(|rel| out.join(rel)).collect(),
+        threads: vec![1; plan.runs.len()],
+        name: "ovi-sweep",
+        origin: format!(
+            "Written by `ovi sweep` for {}: task k runs run k of sweep.json",
+            out.display()
+        ),
+        limit: args.jobs,
+        sbatch: &args.sbatch,
+    };
+    for line in jobs.write(&args.emit, SBATCH)? {
+        say(line);
     }
     if args.run == Some(Where::Local) {
         run_local(&out, &plan, statuses, args.jobs, args.quiet)?;
@@ -383,75 +358,6 @@ struct RunEntry<'a> {
     dir: &'a Path,
     t_max: u64,
     status: &'a str,
-}
-
-/// `'text'` for a POSIX shell.
-fn sh_quote(text: &str) -> String {
-    format!("'{}'", text.replace('\'', r"'\''"))
-}
-
-/// The `ovi train` command of a run.
-fn train_command(exe: &Path, dir: &Path) -> String {
-    format!(
-        "{} train --config {} --out {} --resume-or-start",
-        sh_quote(&exe.display().to_string()),
-        sh_quote(&dir.join("config.toml").display().to_string()),
-        sh_quote(&dir.display().to_string()),
-    )
-}
-
-/// One command per line, in task order.
-fn commands(exe: &Path, out: &Path, plan: &Plan) -> String {
-    plan.rel
-        .iter()
-        .map(|rel| train_command(exe, &out.join(rel)) + "\n")
-        .collect()
-}
-
-/// A Slurm job array with one single-CPU task per run; task `k` is run `k` of
-/// `sweep.json`. Logs go to `out/slurm/`, outside the run directories.
-fn sbatch_script(
-    exe: &Path,
-    out: &Path,
-    plan: &Plan,
-    jobs: Option<u64>,
-    extra: &[String],
-) -> String {
-    let n = plan.runs.len();
-    let limit = jobs.map_or(String::new(), |j| format!("%{j}"));
-    let logs = out.join(SLURM_LOGS);
-    let mut s = String::new();
-    s.push_str("#!/bin/bash\n");
-    s.push_str(&format!(
-        "#SBATCH --job-name=ovi-sweep\n#SBATCH --array=0-{}{limit}\n",
-        n - 1
-    ));
-    s.push_str("#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n");
-    s.push_str(&format!("#SBATCH --output={}/%A_%a.out\n", logs.display()));
-    for o in extra {
-        s.push_str(&format!("#SBATCH {o}\n"));
-    }
-    s.push_str(&format!(
-        "# Written by `ovi sweep` for {}: task k runs run k of sweep.json. Every task\n\
-         # resumes its run from its checkpoint or starts it, so resubmitting the array (or\n\
-         # one task with --array=K) finishes what an interrupted submission left.\n",
-        out.display()
-    ));
-    s.push_str("set -euo pipefail\n");
-    s.push_str("RUNS=(\n");
-    for k in 0..n {
-        s.push_str(&format!(
-            "  {}\n",
-            sh_quote(&out.join(&plan.rel[k]).display().to_string())
-        ));
-    }
-    s.push_str(")\n");
-    s.push_str("RUN=${RUNS[$SLURM_ARRAY_TASK_ID]}\n");
-    s.push_str(&format!(
-        "exec {} train --config \"$RUN/config.toml\" --out \"$RUN\" --resume-or-start\n",
-        sh_quote(&exe.display().to_string())
-    ));
-    s
 }
 
 /// Runs the sweep here, `jobs` at a time, keeping `sweep.json`'s statuses current.
