@@ -1,5 +1,7 @@
 //! `ovi sweep --emit slurm` through a real Slurm: the job array, submitted with
 //! `sbatch --wait`, writes every run's `metrics.jsonl` byte for byte as `--run local` does.
+//! And `ovi reproduce --ledger --emit slurm --threads 2`: its array's runs, added to the
+//! ledger by the same command without `--emit`, equal a local reproduce's.
 //!
 //! Ignored by default (it needs a cluster). CI starts a one-node cluster with
 //! `.ci/slurm-setup.sh` and runs it with
@@ -76,19 +78,12 @@ fn require_slurm() {
     }
 }
 
-#[test]
-#[ignore = "needs Slurm: bash .ci/slurm-setup.sh, then `cargo test -p ovi-cli --test \
-            sweep_slurm -- --ignored slurm`"]
-fn slurm_job_array_writes_the_local_sweeps_metrics_byte_for_byte() {
-    require_slurm();
-    let t = tempfile::tempdir().expect("tempdir");
-    let on_slurm = t.path().join("slurm");
-    ovi_sweep(&on_slurm, &["--emit", "slurm"]);
-    let script = on_slurm.join("sweep.sbatch");
+/// Submits `script` with `sbatch --wait` and waits (15 minutes at most) for the array.
+fn sbatch_wait(script: &Path, cwd: &Path) {
     let mut job = Command::new("sbatch")
         .arg("--wait")
-        .arg(&script)
-        .current_dir(t.path())
+        .arg(script)
+        .current_dir(cwd)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -116,6 +111,17 @@ fn slurm_job_array_writes_the_local_sweeps_metrics_byte_for_byte() {
         script.display()
     );
     assert!(said.contains("Submitted batch job"), "{said}");
+}
+
+#[test]
+#[ignore = "needs Slurm: bash .ci/slurm-setup.sh, then `cargo test -p ovi-cli --test \
+            sweep_slurm -- --ignored slurm`"]
+fn slurm_job_array_writes_the_local_sweeps_metrics_byte_for_byte() {
+    require_slurm();
+    let t = tempfile::tempdir().expect("tempdir");
+    let on_slurm = t.path().join("slurm");
+    ovi_sweep(&on_slurm, &["--emit", "slurm"]);
+    sbatch_wait(&on_slurm.join("sweep.sbatch"), t.path());
 
     // Every task ran under Slurm (its log is there) and finished its run.
     let runs = run_dirs(&on_slurm);
@@ -157,4 +163,62 @@ fn slurm_job_array_writes_the_local_sweeps_metrics_byte_for_byte() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(on_slurm.join("summary.json").exists());
+}
+
+/// `ovi reproduce` of 2 QMIX seeds of the matrix game, 300 steps, two update threads.
+fn ovi_reproduce(ledger: &Path, work: &Path, extra: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_ovi"))
+        .args([
+            "reproduce",
+            "matrix-game",
+            "--algos",
+            "qmix",
+            "--seeds",
+            "2",
+        ])
+        .args(["--threads", "2", "--set", "run.t_max=300"])
+        .args(["--set", "run.test_interval=100"])
+        .args(["--set", "run.checkpoint_interval=100"])
+        .arg("--ledger")
+        .arg(ledger)
+        .arg("--out")
+        .arg(work)
+        .args(extra)
+        .output()
+        .expect("ovi runs");
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "ovi reproduce failed: {err}");
+    err
+}
+
+#[test]
+#[ignore = "needs Slurm: bash .ci/slurm-setup.sh, then `cargo test -p ovi-cli --test \
+            sweep_slurm -- --ignored slurm`"]
+fn slurm_job_array_fills_the_ledger_as_a_local_reproduce_does() {
+    require_slurm();
+    let t = tempfile::tempdir().expect("tempdir");
+    let (ledger, work) = (t.path().join("ledger"), t.path().join("work"));
+    ovi_reproduce(&ledger, &work, &["--emit", "slurm"]);
+    let script = work.join("reproduce.sbatch");
+    let text = std::fs::read_to_string(&script).expect("reproduce.sbatch");
+    assert!(text.contains("#SBATCH --cpus-per-task=2\n"), "{text}");
+    sbatch_wait(&script, t.path());
+    let err = ovi_reproduce(&ledger, &work, &[]);
+    assert_eq!(err.matches("(already), added").count(), 2, "{err}");
+
+    let (ledger2, work2) = (t.path().join("ledger2"), t.path().join("work2"));
+    ovi_reproduce(&ledger2, &work2, &[]);
+    for seed in ["seed0", "seed1"] {
+        let read =
+            |l: &Path| std::fs::read(l.join("matrix-game/qmix").join(seed).join("metrics.jsonl"));
+        let (a, b) = (
+            read(&ledger).expect("Slurm's"),
+            read(&ledger2).expect("local"),
+        );
+        assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 4, "t_env 0…300");
+        assert!(
+            a == b,
+            "{seed}: Slurm's and the local reproduce's metrics differ"
+        );
+    }
 }
