@@ -25,6 +25,27 @@ fn rollout_on_pred_prey_reports_captures_and_mis_captures() {
 }
 
 #[test]
+fn rollout_on_smaclite_reports_the_win_rate_and_the_units_dead() {
+    // Focus fire wins every 3m battle: all three enemies dead, and at least one of ours
+    // standing, in every episode.
+    let mut a = args("smaclite-3m", 10, 0);
+    a.policy = PolicyKind::FocusFire;
+    let s = report(&a).unwrap().env_stats;
+    assert_eq!(s.win_rate, Some(1.0), "{s:?}");
+    assert_eq!(s.dead_enemies_mean, Some(3.0), "{s:?}");
+    assert!(s.dead_allies_mean.unwrap() < 3.0, "{s:?}");
+    assert!(s.captures_mean.is_none());
+    // Random play on 3m loses most battles: more of ours die than of theirs.
+    let r = report(&args("smaclite-3m", 20, 1)).unwrap().env_stats;
+    assert!(r.win_rate.unwrap() < 0.5, "{r:?}");
+    assert!(
+        r.dead_allies_mean.unwrap() > r.dead_enemies_mean.unwrap(),
+        "{r:?}"
+    );
+    assert!(r.dead_allies_mean.unwrap() <= 3.0);
+}
+
+#[test]
 fn rollout_is_reproducible_from_its_seed() {
     assert_eq!(
         report(&args("pred-prey", 5, 11)).unwrap(),

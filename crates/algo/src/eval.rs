@@ -26,7 +26,7 @@ pub struct EvalSummary {
     pub return_se: f64,
     /// Mean episode length.
     pub ep_length_mean: f64,
-    /// The environment's own statistics (captures, win rate).
+    /// The environment's own statistics (captures; win rate, units dead).
     #[serde(flatten)]
     pub env_stats: KindStats,
 }
@@ -67,12 +67,7 @@ pub fn evaluate(
         return_mean: m,
         return_se: (var / n).sqrt(),
         ep_length_mean: mean(&|s| s.len as f64),
-        env_stats: KindStats::of(
-            env_cfg,
-            mean(&|s| s.info.captures as f64),
-            mean(&|s| s.info.mis_captures as f64),
-            mean(&|s| s.info.battle_won as u8 as f64),
-        ),
+        env_stats: KindStats::of(env_cfg, stats.iter().map(|s| &s.info)),
     })
 }
 
@@ -264,9 +259,10 @@ mod tests {
     fn only_the_environments_own_statistics_are_reported() {
         let s = summary("smaclite-3m/qmix").env_stats;
         assert!(s.win_rate.is_some());
+        assert!(s.dead_allies_mean.is_some() && s.dead_enemies_mean.is_some());
         assert!(s.captures_mean.is_none() && s.mis_captures_mean.is_none());
         let p = summary("pred-prey/qmix").env_stats;
-        assert!(p.win_rate.is_none());
+        assert!(p.win_rate.is_none() && p.dead_allies_mean.is_none());
         assert!(p.captures_mean.is_some() && p.mis_captures_mean.is_some());
         let m = summary("matrix-ovi/qmix").env_stats;
         assert_eq!(m, KindStats::default());

@@ -9,12 +9,13 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
-use crate::env::Env;
+use crate::env::{Env, EnvInfo};
 use crate::error::EnvError;
 
 /// The statistics that only one kind of environment has, each present only for its
 /// kind (as in the training log): predator–prey's captures and mis-captures, SMAC-lite's
-/// win rate. Flattened into the JSON of `ovi rollout` and `ovi eval`.
+/// win rate and the units dead at the end of a battle. Flattened into the JSON of
+/// `ovi rollout` and `ovi eval`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct KindStats {
     /// Mean captures per episode (predator–prey).
@@ -26,16 +27,43 @@ pub struct KindStats {
     /// Fraction of episodes won (SMAC-lite's `battle_won`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub win_rate: Option<f64>,
+    /// Mean number of the agents' units dead at the end of an episode (SMAC-lite,
+    /// pymarl's `dead_allies`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dead_allies_mean: Option<f64>,
+    /// Mean number of enemy units dead at the end of an episode (SMAC-lite, pymarl's
+    /// `dead_enemies`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dead_enemies_mean: Option<f64>,
 }
 
 impl KindStats {
-    /// Keeps, of the three means, those that `cfg`'s kind of environment has.
-    pub fn of(cfg: &EnvConfig, captures: f64, mis_captures: f64, win_rate: f64) -> KindStats {
+    /// The means over episodes of their final [`EnvInfo`]s, keeping those that `cfg`'s
+    /// kind of environment has (none for no episodes).
+    pub fn of<'a>(cfg: &EnvConfig, finals: impl IntoIterator<Item = &'a EnvInfo>) -> KindStats {
+        let (mut n, mut sums) = (0usize, [0usize; 5]);
+        for i in finals {
+            n += 1;
+            let counts = [
+                i.captures,
+                i.mis_captures,
+                usize::from(i.battle_won),
+                i.dead_allies,
+                i.dead_enemies,
+            ];
+            for (s, c) in sums.iter_mut().zip(counts) {
+                *s += c;
+            }
+        }
+        let mean = |k: usize| (n > 0).then(|| sums[k] as f64 / n as f64);
         let pred_prey = matches!(cfg, EnvConfig::PredPrey(_));
+        let smaclite = matches!(cfg, EnvConfig::Smaclite(_));
         KindStats {
-            captures_mean: pred_prey.then_some(captures),
-            mis_captures_mean: pred_prey.then_some(mis_captures),
-            win_rate: matches!(cfg, EnvConfig::Smaclite(_)).then_some(win_rate),
+            captures_mean: mean(0).filter(|_| pred_prey),
+            mis_captures_mean: mean(1).filter(|_| pred_prey),
+            win_rate: mean(2).filter(|_| smaclite),
+            dead_allies_mean: mean(3).filter(|_| smaclite),
+            dead_enemies_mean: mean(4).filter(|_| smaclite),
         }
     }
 }
@@ -120,6 +148,9 @@ pub struct RolloutSummary {
     pub mis_captures_mean: f64,
     /// Fraction of episodes won (SMAC-lite's `battle_won`; 0 for the other environments).
     pub win_rate: f64,
+    /// Each episode's final [`EnvInfo`], in order (for [`KindStats::of`]).
+    #[serde(skip)]
+    pub finals: Vec<EnvInfo>,
 }
 
 /// Runs `episodes` episodes of `policy` on `env`; episode `k` is reset with
@@ -142,6 +173,7 @@ pub fn rollout(
     let (mut mean, mut m2, mut max) = (0.0f64, 0.0f64, f64::NEG_INFINITY);
     let (mut steps, mut truncated, mut captures, mut mis) = (0usize, 0usize, 0usize, 0usize);
     let mut wins = 0usize;
+    let mut finals = Vec::with_capacity(episodes);
     for k in 0..episodes {
         env.reset(episode_seed(seed, k as u64));
         let mut ret = 0.0;
@@ -159,6 +191,7 @@ pub fn rollout(
         captures += info.captures;
         mis += info.mis_captures;
         wins += usize::from(info.battle_won);
+        finals.push(info);
         let delta = ret - mean;
         mean += delta / (k + 1) as f64;
         m2 += delta * (ret - mean);
@@ -175,5 +208,6 @@ pub fn rollout(
         captures_mean: captures as f64 / n,
         mis_captures_mean: mis as f64 / n,
         win_rate: wins as f64 / n,
+        finals,
     })
 }

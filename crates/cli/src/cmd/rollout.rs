@@ -149,12 +149,7 @@ pub fn report(args: &Args) -> Result<Report, CliError> {
         return_max: summary.return_max,
         episode_length_mean: summary.episode_length_mean,
         truncated_fraction: summary.truncated_fraction,
-        env_stats: KindStats::of(
-            &config,
-            summary.captures_mean,
-            summary.mis_captures_mean,
-            summary.win_rate,
-        ),
+        env_stats: KindStats::of(&config, &summary.finals),
     })
 }
 
