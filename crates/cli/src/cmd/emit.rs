@@ -8,6 +8,8 @@
 //! executed never changes its `metrics.jsonl`.
 
 use crate::CliError;
+use ovi_algo::experiment::plan::PlannedRun;
+use ovi_algo::run::{create_run_dir, RunLock};
 use std::path::{Path, PathBuf};
 
 /// What `--emit` writes.
@@ -43,6 +45,22 @@ pub struct Jobs<'a> {
     pub limit: Option<u64>,
     /// Extra `#SBATCH` options (`--sbatch`).
     pub sbatch: &'a [String],
+}
+
+/// Creates `out` and every run directory that has no `config.toml` yet, each with its
+/// resolved `config.toml` (under the run's own lock); returns `out`'s absolute path.
+/// Directories that already hold a config are left as they are: they may hold a run
+/// that a job has started or finished.
+pub fn create_dirs(runs: &[PlannedRun], out: &Path) -> Result<PathBuf, CliError> {
+    let io = |p: &Path, e: std::io::Error| CliError::Other(anyhow::anyhow!("{}: {e}", p.display()));
+    std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
+    for r in runs {
+        if !r.dir.join("config.toml").exists() {
+            let lock = RunLock::acquire(&r.dir).map_err(crate::cmd::train::run_error)?;
+            create_run_dir(&r.config, &lock, true).map_err(crate::cmd::train::run_error)?;
+        }
+    }
+    out.canonicalize().map_err(|e| io(out, e))
 }
 
 /// `'text'` for a POSIX shell.

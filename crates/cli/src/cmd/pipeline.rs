@@ -4,7 +4,7 @@
 //! With `--ledger`, only the runs the ledger lacks are planned, each is added to it as
 //! it finishes, and the results are those of everything the ledger holds.
 
-use crate::cmd::emit::Jobs;
+use crate::cmd::emit::{create_dirs, Jobs};
 use crate::cmd::eval::format_tables;
 use crate::cmd::ledger::{print_status, time_budget};
 use crate::cmd::reproduce::{invocation, machine, Common};
@@ -19,7 +19,7 @@ use ovi_algo::experiment::{
     collect, execute, failures, update_threads, Failure, Member, Outcome, PlanError, PlannedRun,
     Results,
 };
-use ovi_algo::run::{create_run_dir, load_checkpoint, AnyLearner, RunLock};
+use ovi_algo::run::{load_checkpoint, AnyLearner};
 use ovi_envs::EnvConfig;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -170,18 +170,11 @@ fn emit_jobs(
         eprintln!("ovi: no runs to write jobs for");
         return Ok(());
     }
-    std::fs::create_dir_all(out).map_err(|e| other(format!("{}: {e}", out.display())))?;
-    for r in runs {
-        if !r.dir.join("config.toml").exists() {
-            let lock = RunLock::acquire(&r.dir).map_err(crate::cmd::train::run_error)?;
-            create_run_dir(&r.config, &lock, true).map_err(crate::cmd::train::run_error)?;
-        }
-    }
+    let out = create_dirs(runs, out)?;
     let abs = |p: &Path| {
         p.canonicalize()
             .map_err(|e| other(format!("{}: {e}", p.display())))
     };
-    let out = abs(out)?;
     let exe = std::env::current_exe()
         .map_err(|e| other(format!("the path of this ovi executable: {e}")))?;
     let jobs = Jobs {

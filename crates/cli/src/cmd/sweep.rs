@@ -9,7 +9,7 @@
 //! partial ones from their checkpoints; runs are deterministic, so where a run was
 //! executed never changes its `metrics.jsonl`.
 
-use crate::cmd::emit::{Emit, Jobs};
+use crate::cmd::emit::{create_dirs, Emit, Jobs};
 use crate::cmd::pipeline::existing_error;
 use crate::cmd::train::resolve_config;
 use crate::CliError;
@@ -18,7 +18,7 @@ use ovi_algo::experiment::{
     execute, expand, failures, grid_points, run_status, GridAxis, GridError, GridPoint, Outcome,
     PlannedRun as SweepRun,
 };
-use ovi_algo::run::{create_run_dir, RunLock};
+use ovi_algo::run::RunLock;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -110,7 +110,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
         return Err(existing_error(e));
     }
-    let out = create_dirs(&plan, &args.out)?;
+    let out = create_dirs(&plan.runs, &args.out)?;
     let statuses: Vec<&'static str> = plan
         .runs
         .iter()
@@ -254,21 +254,6 @@ fn grid_error(e: GridError) -> CliError {
         GridError::SeedAxis => CliError::input(format!("--grid {e}; use --seeds N")),
         GridError::Axis(_) => CliError::input(format!("--grid {e}")),
     }
-}
-
-/// Creates the sweep directory and every new run directory with its `config.toml`;
-/// returns the sweep directory's absolute path.
-fn create_dirs(plan: &Plan, out: &Path) -> Result<PathBuf, CliError> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", out.display())))?;
-    for r in &plan.runs {
-        if !r.dir.join("config.toml").exists() {
-            let lock = RunLock::acquire(&r.dir).map_err(crate::cmd::train::run_error)?;
-            create_run_dir(&r.config, &lock, true).map_err(crate::cmd::train::run_error)?;
-        }
-    }
-    out.canonicalize()
-        .map_err(|e| CliError::Other(anyhow::anyhow!("{}: {e}", out.display())))
 }
 
 /// Writes `sweep.json`: the base, overrides, grid, points and every run with its status.
