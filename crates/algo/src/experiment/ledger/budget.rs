@@ -12,30 +12,65 @@ use crate::experiment::table::{algorithm_of, Experiment};
 /// update on SMAC-lite taking about 2.4 times QMIX's); else of the whole experiment; else
 /// the experiment's stated default. An entry's cost is its `core_s` (wall time × update
 /// threads), or its `wall_s` where it has no `core_s` (runs added before clocks were kept).
+///
+/// Within each of these, entries timed by a clock (`checkpoints`, `recorded`) are used
+/// before those timed by `file times`, which include every pause between sessions; a
+/// number that rests on file times alone is an upper bound, and its source says so.
 pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, &'static str) {
-    let rate = |keep: &dyn Fn(&Entry) -> bool| {
-        let r: Vec<f64> = entries
-            .iter()
-            .filter(|e| keep(e))
-            .filter_map(|e| {
-                let i = e.info.as_ref()?;
-                let w = i.core_s.or(i.wall_s)?;
-                (i.t_env > 0 && w > 0.0).then(|| w / i.t_env as f64)
-            })
-            .collect();
-        (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+    let rate = |keep: &dyn Fn(&Entry) -> bool| -> Option<(f64, bool)> {
+        let timed = |clocked: bool| {
+            let r: Vec<f64> = entries
+                .iter()
+                .filter(|e| keep(e))
+                .filter_map(|e| {
+                    let i = e.info.as_ref()?;
+                    if (i.wall_time_source == FILE_TIMES) == clocked {
+                        return None;
+                    }
+                    let w = i.core_s.or(i.wall_s)?;
+                    (i.t_env > 0 && w > 0.0).then(|| w / i.t_env as f64)
+                })
+                .collect();
+            (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+        };
+        timed(true)
+            .map(|r| (r, true))
+            .or_else(|| timed(false).map(|r| (r, false)))
     };
     let algo = algorithm_of(group);
-    if let Some(r) = rate(&|e| e.group == group) {
-        (r, "this algorithm's runs in the ledger")
-    } else if let Some(r) = rate(&|e| algorithm_of(&e.group) == algo) {
-        (r, "this algorithm's runs elsewhere in the experiment")
-    } else if let Some(r) = rate(&|_| true) {
-        (r, "this experiment's runs in the ledger")
-    } else {
-        (exp.secs_per_step, "the experiment's stated default")
+    let tiers: [(&dyn Fn(&Entry) -> bool, [&'static str; 2]); 3] = [
+        (
+            &|e| e.group == group,
+            [
+                "this algorithm's runs in the ledger",
+                "this algorithm's runs in the ledger (file times: at most)",
+            ],
+        ),
+        (
+            &|e| algorithm_of(&e.group) == algo,
+            [
+                "this algorithm's runs elsewhere in the experiment",
+                "this algorithm's runs elsewhere in the experiment (file times: at most)",
+            ],
+        ),
+        (
+            &|_| true,
+            [
+                "this experiment's runs in the ledger",
+                "this experiment's runs in the ledger (file times: at most)",
+            ],
+        ),
+    ];
+    for (keep, [clocked, file_times]) in tiers {
+        if let Some((r, by_clock)) = rate(keep) {
+            return (r, if by_clock { clocked } else { file_times });
+        }
     }
+    (exp.secs_per_step, "the experiment's stated default")
 }
+
+/// The `wall_time_source` of a wall time taken from the files' modification times.
+const FILE_TIMES: &str = "file times";
 
 /// The estimated core-seconds of a run.
 pub fn estimate(exp: &Experiment, entries: &[Entry], run: &PlannedRun) -> f64 {
@@ -205,5 +240,22 @@ mod tests {
         let mut two = entry("qmix", Some(2.0));
         two.info.as_mut().unwrap().core_s = Some(4.0);
         assert_eq!(secs_per_step(exp, &[two], "qmix").0, 4e-3);
+        // File times include the pauses between sessions: a clocked entry of the group
+        // is used before them, and alone they are labelled as an upper bound.
+        let mut paused = entry("cw-qmix", Some(9.0));
+        paused.info.as_mut().unwrap().wall_time_source = "file times".into();
+        let mut clocked = entry("cw-qmix", Some(3.0));
+        clocked.info.as_mut().unwrap().wall_time_source = "checkpoints".into();
+        assert_eq!(
+            secs_per_step(exp, &[paused.clone(), clocked], "cw-qmix"),
+            (3e-3, "this algorithm's runs in the ledger")
+        );
+        assert_eq!(
+            secs_per_step(exp, &[paused.clone(), entry("qmix", Some(1.0))], "cw-qmix"),
+            (
+                9e-3,
+                "this algorithm's runs in the ledger (file times: at most)"
+            )
+        );
     }
 }
