@@ -46,6 +46,9 @@ pub enum Command {
     Presets(cmd::presets::Args),
     /// Dump a module's forward value and every gradient for comparison with PyTorch.
     Grads(cmd::grads::Args),
+    /// A run's loss terms at its last checkpoint and each term's gradient norm on each
+    /// network.
+    Inspect(cmd::inspect::Args),
     /// Run an environment with a scripted or random policy and print return statistics.
     Rollout(cmd::rollout::Args),
     /// Draw one SMAC-lite episode as an animated SVG or an HTML page with a slider.
@@ -77,6 +80,7 @@ where
         Command::Aggregate(a) => cmd::aggregate::run(a),
         Command::Plot(a) => cmd::plot_cmd::run(a),
         Command::Grads(a) => cmd::grads::run(a),
+        Command::Inspect(a) => cmd::inspect::run(a),
         Command::Rollout(a) => cmd::rollout::run(a),
         Command::Render(a) => cmd::render::run(a),
     };

@@ -5,6 +5,7 @@ pub mod bench_train;
 pub mod emit;
 pub mod eval;
 pub mod grads;
+pub mod inspect;
 pub mod ledger;
 pub mod pipeline;
 pub mod plot_cmd;
