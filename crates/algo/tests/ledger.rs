@@ -110,6 +110,18 @@ fn missing_pairs_are_planned_added_atomically_and_mismatches_reported() {
     let r = s.results(exp.metric.key).unwrap();
     assert_eq!(r.groups.len(), 2);
     assert!(r.groups.iter().all(|g| g.runs.len() == 1));
+    // The results are in the experiment's order of algorithms (qmix before vdn), not the
+    // selection's (vdn, qmix): the same whatever command draws them.
+    let order = |r: &ovi_algo::experiment::results::Results| -> Vec<String> {
+        r.groups.iter().map(|g| g.name.clone()).collect()
+    };
+    assert_eq!(order(&r), ["qmix", "vdn"]);
+    let reversed = Selection {
+        algos: Some(vec!["qmix".into(), "vdn".into()]),
+        ..sel()
+    };
+    let s2 = ledger.state(exp, &reversed, &[0], &work).unwrap();
+    assert_eq!(order(&s2.results(exp.metric.key).unwrap()), order(&r));
 
     // The same place twice is refused.
     let again = ledger

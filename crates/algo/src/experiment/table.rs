@@ -372,6 +372,32 @@ impl Experiment {
         Ok(groups)
     }
 
+    /// Where the group `name` stands in this experiment's figures and results, whatever
+    /// command drew them: maps in the order of `maps` then `known_maps`, within a map the
+    /// algorithms in the order of `algos` then `extra_algos`, then the grid's values in
+    /// the axis's order. A part this experiment does not know sorts after those it does
+    /// (callers break ties by name).
+    pub fn group_rank(&self, name: &str) -> (usize, usize, usize) {
+        let (rest, value) = match name.split_once('@') {
+            Some((rest, v)) => (rest, v.split_once('=').map(|(_, v)| v)),
+            None => (name, None),
+        };
+        let (map, algo) = match rest.split_once('/') {
+            Some((m, a)) => (Some(m), a),
+            None => (None, rest),
+        };
+        fn at<'a>(mut list: impl Iterator<Item = &'a &'a str>, x: &str) -> usize {
+            list.position(|y| *y == x).unwrap_or(usize::MAX)
+        }
+        let map_rank = map.map_or(0, |m| at(self.maps.iter().chain(self.known_maps), m));
+        let algo_rank = at(self.algos.iter().chain(self.extra_algos), algo);
+        let value_rank = match (self.grid, value) {
+            (Some(axis), Some(v)) => at(axis.values.iter(), v),
+            _ => 0,
+        };
+        (map_rank, algo_rank, value_rank)
+    }
+
     /// The group of a name this experiment gives (`3m/qmix`, `qmix-ovi@beta=0.1`), with
     /// `overrides` for every run; `None` for a name it does not give.
     pub fn group_named(&self, name: &str, overrides: &[String]) -> Option<Group> {
@@ -531,5 +557,42 @@ mod tests {
             e.contains("unknown map `9z`") && e.contains("3s_vs_4z"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn groups_rank_in_the_experiments_own_order_whatever_the_selection() {
+        let sm = find("smaclite").unwrap();
+        let mut names = vec![
+            "3s_vs_5z/qmix-ovi",
+            "3m/qmix",
+            "5m_vs_6m/qmix-ovi",
+            "3s_vs_5z/qmix",
+            "5m_vs_6m/cw-qmix",
+            "5m_vs_6m/qplex",
+            "5m_vs_6m/qmix",
+        ];
+        names.sort_by_key(|g| sm.group_rank(g));
+        // The default maps (5m_vs_6m, 3s_vs_5z) first, then the others in known order;
+        // within a map, qmix, cw-qmix, qmix-ovi (the defaults), then the extra algorithms.
+        assert_eq!(
+            names,
+            [
+                "5m_vs_6m/qmix",
+                "5m_vs_6m/cw-qmix",
+                "5m_vs_6m/qmix-ovi",
+                "5m_vs_6m/qplex",
+                "3s_vs_5z/qmix",
+                "3s_vs_5z/qmix-ovi",
+                "3m/qmix",
+            ]
+        );
+        let beta = EXPERIMENTS.iter().find(|e| e.grid.is_some()).unwrap();
+        let axis = beta.grid.unwrap();
+        let short = axis.key.rsplit('.').next().unwrap();
+        let at = |v: &str| beta.group_rank(&format!("qmix-ovi@{short}={v}"));
+        assert!(at("0.01") < at("0.1") && at("0.1") < at("0.7"));
+        // What the experiment does not give sorts last.
+        assert!(sm.group_rank("5m_vs_6m/nonesuch") > sm.group_rank("5m_vs_6m/maven-hier"));
+        assert!(sm.group_rank("9z/qmix") > sm.group_rank("10m_vs_11m/qmix"));
     }
 }

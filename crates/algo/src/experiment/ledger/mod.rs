@@ -252,20 +252,19 @@ fn walk(base: &Path, dir: &Path, out: &mut Vec<Entry>) -> Result<(), LedgerError
 }
 
 impl LedgerState {
-    /// The present entries as members to collect: the wanted groups first, in the
-    /// selection's order, then any other group of the experiment in the ledger.
+    /// The present entries as members to collect, in the experiment's own order of
+    /// groups ([`Experiment::group_rank`]; then by name), seeds ascending: the figure and
+    /// `results.json` are a function of the ledger, not of the command that drew them.
     pub fn members(&self) -> Vec<Member> {
+        let exp = super::table::find(&self.experiment);
+        let rank = |g: &str| exp.map_or((0, 0, 0), |e| e.group_rank(g));
         let mut order: Vec<&str> = Vec::new();
-        for g in self
-            .wanted
-            .iter()
-            .map(|r| r.group.as_str())
-            .chain(self.present.iter().map(|e| e.group.as_str()))
-        {
-            if !order.contains(&g) {
-                order.push(g);
+        for e in &self.present {
+            if !order.contains(&e.group.as_str()) {
+                order.push(&e.group);
             }
         }
+        order.sort_by(|a, b| (rank(a), *a).cmp(&(rank(b), *b)));
         order
             .iter()
             .flat_map(|g| self.present.iter().filter(move |e| e.group == *g))
