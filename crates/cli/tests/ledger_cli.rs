@@ -69,8 +69,20 @@ fn reproduce_with_a_ledger_runs_only_what_is_missing_and_draws_from_the_ledger()
     };
 
     let first = base(&["--max-runs", "3"]);
-    let (_, err) = ok(&args(&first));
+    let (table, err) = ok(&args(&first));
     assert!(err.contains("running 3 of the 4 missing"), "{err}");
+    // One qmix seed has no standard error (a dash, not 0.00); two vdn seeds have one.
+    let row = |name: &str| -> Vec<String> {
+        table
+            .lines()
+            .find(|l| l.starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no {name} row in\n{table}"))
+            .split_whitespace()
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(row("qmix").last().map(String::as_str), Some("-"), "{table}");
+    assert!(row("vdn").last().unwrap().parse::<f64>().is_ok(), "{table}");
     // Each run redraws the figure as it is added (a stopped invocation leaves it current).
     assert_eq!(err.matches(", figure redrawn").count(), 3, "{err}");
     let exp = ledger.join("matrix-game");

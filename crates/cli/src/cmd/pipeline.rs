@@ -496,7 +496,12 @@ fn print_finals(results: &Results, seeds: &[u64]) {
             g.name,
             cell(g.median()),
             cell(g.mean()),
-            cell(g.std_error())
+            // One seed has no standard error: a dash, not 0.00.
+            cell(if g.runs.len() < 2 {
+                f64::NAN
+            } else {
+                g.std_error()
+            })
         );
     }
 }
