@@ -3,14 +3,9 @@
 //! naming it, instead of passing for an extra seed.
 
 use serde_json::Value;
-use std::process::{Command, Output};
 
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
+mod common;
+use common::ovi;
 
 fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
     std::fs::create_dir_all(to).unwrap();

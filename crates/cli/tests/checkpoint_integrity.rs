@@ -4,18 +4,9 @@
 //! file, tensor or key, and nothing is changed; a safe key (`run.t_max`) may change.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{ovi, stderr};
 
 fn trained(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ovi-integrity-{name}-{}", std::process::id()));

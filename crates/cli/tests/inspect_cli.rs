@@ -4,19 +4,12 @@
 //! the joint value only from `L_TD^jt`. Bad runs are refused with exit status 2.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
+mod common;
+use common::ovi;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ovi-inspect-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::fresh_tmp("inspect", name)
 }
 
 /// A short matrix-game run of `preset` with `t_max` steps (one step an episode).

@@ -8,7 +8,10 @@
 
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
+
+mod common;
+use common::ovi;
 
 const TINY: &[&str] = &[
     "--set",
@@ -18,13 +21,6 @@ const TINY: &[&str] = &[
     "--set",
     "run.checkpoint_interval=20",
 ];
-
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
 
 fn ok(args: &[&str]) -> (String, String) {
     let o = ovi(args);

@@ -3,19 +3,11 @@
 //! machine's memory (or the `--max-memory` limit) in the message, and no run directory;
 //! a sweep of a billion runs is refused at once, by arithmetic, before it is expanded.
 
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{ovi, stderr};
 
 fn refused_train(name: &str, preset: &str, sets: &[&str], extra: &[&str], want: &str) {
     let d = std::env::temp_dir().join(format!("ovi-res-{name}-{}", std::process::id()));

@@ -5,19 +5,12 @@
 //! `metrics.jsonl` is left exactly as it was.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn ovi(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ovi"))
-        .args(args)
-        .output()
-        .expect("ovi runs")
-}
+mod common;
+use common::ovi;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ovi-resume-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::fresh_tmp("resume", name)
 }
 
 /// A finished checkpoint of a short matrix-game VDN run, as in the campaign's reproduction.

@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::stderr;
+
 fn ovi() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ovi"))
 }
@@ -17,13 +20,7 @@ fn run(args: &[&str]) -> Output {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ovi-rundirs-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::fresh_tmp("rundirs", name)
 }
 
 /// `ovi train --preset matrix-ovi/vdn --out DIR` with a short `t_max` (more `--set`s after).

@@ -127,11 +127,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
             args.dir.display()
         ))
     })?;
-    let mut inspection = summarise(&store, &results);
-    inspection.algo = algo;
-    inspection.t_env = state.t_env;
-    inspection.first_update = state.updates;
-    inspection.batch_size = bs;
+    let run = RunFields {
+        algo,
+        t_env: state.t_env,
+        first_update: state.updates,
+        batch_size: bs,
+    };
+    let inspection = summarise(run, &store, &results);
     if args.json {
         println!(
             "{}",
@@ -177,9 +179,17 @@ fn norms(g: &Grads, of: &[usize], n: usize) -> Vec<f64> {
     sq.into_iter().map(f64::sqrt).collect()
 }
 
-/// Averages the batches' terms, norms and diagnostics (the run fields are left for the
-/// caller).
-pub fn summarise(store: &ParamStore, results: &[TermGradients]) -> Inspection {
+/// The fields of an [`Inspection`] that come from the run rather than from the batches.
+struct RunFields {
+    algo: &'static str,
+    t_env: u64,
+    first_update: u64,
+    batch_size: usize,
+}
+
+/// Averages the batches' terms, norms and diagnostics. `results` is not empty
+/// (`--batches` is at least 1).
+fn summarise(run: RunFields, store: &ParamStore, results: &[TermGradients]) -> Inspection {
     let mut components: Vec<String> = Vec::new();
     let of: Vec<usize> = store
         .iter()
@@ -191,7 +201,7 @@ pub fn summarise(store: &ParamStore, results: &[TermGradients]) -> Inspection {
             })
         })
         .collect();
-    let n = results.len().max(1) as f64;
+    let n = results.len() as f64;
     let first = &results[0];
     let terms = first
         .report
@@ -231,11 +241,11 @@ pub fn summarise(store: &ParamStore, results: &[TermGradients]) -> Inspection {
         })
         .collect();
     Inspection {
-        algo: "",
-        t_env: 0,
-        first_update: 0,
+        algo: run.algo,
+        t_env: run.t_env,
+        first_update: run.first_update,
         batches: results.len(),
-        batch_size: 0,
+        batch_size: run.batch_size,
         components,
         terms,
         diagnostics,
@@ -243,7 +253,7 @@ pub fn summarise(store: &ParamStore, results: &[TermGradients]) -> Inspection {
 }
 
 /// The inspection as a table: one row per term, its value and its gradient norms.
-pub fn format_table(i: &Inspection) -> String {
+fn format_table(i: &Inspection) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(
