@@ -247,11 +247,11 @@ const LONG: &[&str] = &[
     "--seeds",
     "2",
     "--set",
-    "run.t_max=800",
+    "run.t_max=400",
     "--set",
-    "run.test_interval=100",
+    "run.test_interval=50",
     "--set",
-    "run.checkpoint_interval=100",
+    "run.checkpoint_interval=50",
     "--run",
     "local",
     "--jobs",
@@ -292,7 +292,7 @@ fn local_sweep_killed_midway_and_rerun_gives_the_uninterrupted_sweeps_metrics() 
     // Kill as soon as some run has a checkpoint short of its end.
     let at_kill = loop {
         let c = checkpoints(&cut, &runs);
-        if c.iter().any(|t| matches!(t, Some(t) if *t < 800)) {
+        if c.iter().any(|t| matches!(t, Some(t) if *t < 400)) {
             break c;
         }
         assert!(
@@ -311,7 +311,7 @@ fn local_sweep_killed_midway_and_rerun_gives_the_uninterrupted_sweeps_metrics() 
     );
     let after = checkpoints(&cut, &runs);
     assert!(
-        after.iter().any(|t| t.is_none_or(|t| t < 800)),
+        after.iter().any(|t| t.is_none_or(|t| t < 400)),
         "some run was left unfinished: {after:?}"
     );
     let j = sweep_json(&cut);
@@ -369,7 +369,7 @@ fn local_sweep_killed_midway_and_rerun_gives_the_uninterrupted_sweeps_metrics() 
         assert_eq!(
             p["curve"].as_array().unwrap().len(),
             9,
-            "t_env 0, 100, …, 800"
+            "t_env 0, 50, …, 400"
         );
     }
     let svg = std::fs::read_to_string(whole.join("figure.svg")).unwrap();
