@@ -43,8 +43,16 @@ pub const TEST_WIN_RATE: Metric = Metric {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Figure {
     /// Mean ± standard error over seeds against environment steps, every group in one
-    /// panel (Figure 4).
-    Curves,
+    /// panel (Figure 4), and optionally a second panel below it of the same curves from
+    /// a later step on.
+    Curves {
+        /// The step from which the second panel draws the curves, its y axis fitted to
+        /// the tests from there on. Predator–prey's first tests, an untrained or still
+        /// exploring policy's mis-captures (means down to about −220), would otherwise
+        /// squeeze the part of training where the algorithms differ, between 0 and 40,
+        /// into the top tenth of the figure.
+        detail_from: Option<u64>,
+    },
     /// One panel per map, each with every algorithm's curve (Figure 5), and optionally a
     /// second row of panels, one per map again, of another metric: a win rate that stays
     /// at 0 for every algorithm hides their differences, which the test return shows.
@@ -219,7 +227,10 @@ pub const EXPERIMENTS: &[Experiment] = &[
         grid: None,
         seeds: 5,
         metric: TEST_RETURN,
-        figure: Figure::Curves,
+        // 100k steps: twice the ε anneal (50k), past every run's exploration dip.
+        figure: Figure::Curves {
+            detail_from: Some(100_000),
+        },
         print: Print::Finals,
         secs_per_step: PRED_PREY_SECS_PER_STEP,
     },

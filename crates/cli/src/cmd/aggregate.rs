@@ -162,6 +162,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         y: &args.metric,
         x_steps: true,
         y_range: None,
+        x_from: None,
     };
     curves(
         &fig,

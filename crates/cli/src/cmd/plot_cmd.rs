@@ -85,6 +85,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         y: &args.metric,
         x_steps: true,
         y_range: None,
+        x_from: None,
     };
     curves(&out, &args.metric, axes, &series).map_err(|e| CliError::Other(anyhow::anyhow!(e)))?;
     eprintln!("ovi: wrote {}", out.display());

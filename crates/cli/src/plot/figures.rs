@@ -1,7 +1,7 @@
 //! The figure of each kind of experiment, drawn from its collected results.
 
 use super::bars::{seed_final_panels, seed_finals, BarPanel, Bars};
-use super::{curves, panels, Axes, Panel, Series};
+use super::{panels, Axes, Panel, Series};
 use ovi_algo::experiment::table::{algorithm_of, map_of, Experiment, Figure, Metric};
 use ovi_algo::experiment::{GroupResult, Results};
 use std::path::{Path, PathBuf};
@@ -75,7 +75,51 @@ fn steps_axes(metric: &Metric) -> Axes<'_> {
         y: metric.label,
         x_steps: true,
         y_range: metric.key.contains("won").then_some((0.0, 1.0)),
+        x_from: None,
     }
+}
+
+/// Figure 4's panels: every curve in full, and with `detail_from`, below it the same
+/// curves from that step on, the y axis fitted to those tests alone (the first tests'
+/// deep dips would otherwise flatten the rest).
+fn curve_panels<'a>(
+    metric: &'a Metric,
+    series: Vec<Series>,
+    detail_from: Option<u64>,
+) -> Vec<Panel<'a>> {
+    let Some(from) = detail_from else {
+        return vec![Panel {
+            name: String::new(),
+            axes: steps_axes(metric),
+            series,
+        }];
+    };
+    let from = from as f64;
+    let later: Vec<Series> = series
+        .iter()
+        .map(|s| Series {
+            label: s.label.clone(),
+            points: s.points.iter().copied().filter(|p| p.0 >= from).collect(),
+        })
+        .collect();
+    vec![
+        Panel {
+            name: "every test".into(),
+            axes: steps_axes(metric),
+            series,
+        },
+        Panel {
+            name: format!(
+                "from {} steps on (y axis fitted to these tests)",
+                super::ticks::steps(from)
+            ),
+            axes: Axes {
+                x_from: Some(from),
+                ..steps_axes(metric)
+            },
+            series: later,
+        },
+    ]
 }
 
 /// Figure 5's grid: a row of one panel per map (maps in the order the groups first
@@ -151,12 +195,11 @@ pub fn draw(
 ) -> Result<PathBuf, String> {
     let path = dir.join(FIGURE);
     let (seeds, differ) = seed_counts(results);
-    let steps = steps_axes(&exp.metric);
     match exp.figure {
-        Figure::Curves => {
+        Figure::Curves { detail_from } => {
             let s = series_of(results.groups.iter(), str::to_string, differ);
             let title = format!("{}: {} (mean ± s.e., {seeds})", exp.title, exp.metric.label);
-            curves(&path, &title, steps, &s)?;
+            panels(&path, &title, &curve_panels(&exp.metric, s, detail_from), 1)?;
         }
         Figure::MapPanels { second_row } => {
             let both = second_row.as_ref().zip(second);
@@ -265,6 +308,51 @@ mod tests {
             duplicates: vec![],
             failures: vec![],
         }
+    }
+
+    #[test]
+    fn figure_4_draws_every_test_and_below_them_the_tests_from_the_detail_step_on() {
+        use ovi_algo::experiment::table::TEST_RETURN;
+        let curve = |label: &str| Series {
+            label: label.into(),
+            points: vec![
+                (0.0, -395.0, 10.0),
+                (50_000.0, -40.0, 1.0),
+                (100_000.0, 12.0, 1.0),
+                (150_000.0, 30.0, 0.5),
+            ],
+        };
+        let s = vec![curve("qmix-ovi"), curve("cw-qmix")];
+        let one = curve_panels(&TEST_RETURN, s.clone(), None);
+        assert_eq!(one.len(), 1);
+        assert_eq!(one[0].series[0].points, s[0].points);
+        assert_eq!(one[0].axes.x_from, None);
+
+        let two = curve_panels(&TEST_RETURN, s.clone(), Some(100_000));
+        assert_eq!(two.len(), 2);
+        assert_eq!(
+            two[0].series[1].points, s[1].points,
+            "the top panel has every test"
+        );
+        assert_eq!(two[1].axes.x_from, Some(100_000.0));
+        assert_eq!(
+            two[1].name,
+            "from 100k steps on (y axis fitted to these tests)"
+        );
+        for (detail, full) in two[1].series.iter().zip(&s) {
+            assert_eq!(detail.label, full.label);
+            assert_eq!(
+                detail.points,
+                full.points[2..],
+                "only the tests from 100k on"
+            );
+        }
+        // Drawn, the two panels stack in one column.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.svg");
+        panels(&path, "t", &two, 1).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.contains("every test") && svg.contains("from 100k steps on"));
     }
 
     #[test]

@@ -33,6 +33,9 @@ pub struct Axes<'a> {
     pub x_steps: bool,
     /// A fixed y range (a win rate's `0..1`), else fitted to the data.
     pub y_range: Option<(f64, f64)>,
+    /// Where the x axis starts, when not at 0 (or the data's least x, if that is below
+    /// 0).
+    pub x_from: Option<f64>,
 }
 
 /// One panel of a grid: its title, axes and curves.
@@ -138,7 +141,9 @@ fn panel(
             .flat_map(|s| s.points.iter())
             .filter(|p| p.1.is_finite())
     };
-    let x0 = pts().map(|p| p.0).fold(f64::INFINITY, f64::min).min(0.0);
+    let x0 = axes
+        .x_from
+        .unwrap_or_else(|| pts().map(|p| p.0).fold(f64::INFINITY, f64::min).min(0.0));
     let mut x1 = pts().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
     let y0 = pts().map(|p| p.1 - p.2).fold(f64::INFINITY, f64::min);
     let y1 = pts().map(|p| p.1 + p.2).fold(f64::NEG_INFINITY, f64::max);
