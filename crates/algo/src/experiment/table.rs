@@ -40,18 +40,14 @@ pub const TEST_WIN_RATE: Metric = Metric {
 };
 
 /// The figure an experiment draws.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Figure {
     /// Mean ± standard error over seeds against environment steps, every group in one
     /// panel (Figure 4), and optionally a second panel below it of the same curves from
     /// a later step on.
     Curves {
-        /// The step from which the second panel draws the curves, its y axis fitted to
-        /// the tests from there on. Predator–prey's first tests, an untrained or still
-        /// exploring policy's mis-captures (means down to about −220), would otherwise
-        /// squeeze the part of training where the algorithms differ, between 0 and 40,
-        /// into the top tenth of the figure.
-        detail_from: Option<u64>,
+        /// A second panel below, of the same curves in detail, if any.
+        detail: Option<Detail>,
     },
     /// One panel per map, each with every algorithm's curve (Figure 5), and optionally a
     /// second row of panels, one per map again, of another metric: a win rate that stays
@@ -76,6 +72,19 @@ impl Figure {
             _ => None,
         }
     }
+}
+
+/// The detail panel of [`Figure::Curves`]: the curves from a later step on, within a
+/// fixed y range. Predator–prey's first tests, of an untrained or still-exploring policy,
+/// dip to means of −200 and below, and would otherwise squeeze the part of training where
+/// the algorithms differ, between 0 and 40, into a tenth of the figure. A curve is cut
+/// where it leaves the range, and a test beyond it is marked on the edge with its value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Detail {
+    /// The first step drawn.
+    pub from: u64,
+    /// The y range.
+    pub y_range: (f64, f64),
 }
 
 /// What an experiment prints after its table of finals.
@@ -227,9 +236,13 @@ pub const EXPERIMENTS: &[Experiment] = &[
         grid: None,
         seeds: 5,
         metric: TEST_RETURN,
-        // 100k steps: twice the ε anneal (50k), past every run's exploration dip.
+        // From 100k steps, twice the ε anneal (50k); from 5 mis-captures per test episode
+        // below 0 up to the maximum return of 40.
         figure: Figure::Curves {
-            detail_from: Some(100_000),
+            detail: Some(Detail {
+                from: 100_000,
+                y_range: (-10.0, 42.0),
+            }),
         },
         print: Print::Finals,
         secs_per_step: PRED_PREY_SECS_PER_STEP,

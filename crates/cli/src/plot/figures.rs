@@ -2,7 +2,7 @@
 
 use super::bars::{seed_final_panels, seed_finals, BarPanel, Bars};
 use super::{panels, Axes, Panel, Series};
-use ovi_algo::experiment::table::{algorithm_of, map_of, Experiment, Figure, Metric};
+use ovi_algo::experiment::table::{algorithm_of, map_of, Detail, Experiment, Figure, Metric};
 use ovi_algo::experiment::{GroupResult, Results};
 use std::path::{Path, PathBuf};
 
@@ -79,22 +79,22 @@ fn steps_axes(metric: &Metric) -> Axes<'_> {
     }
 }
 
-/// Figure 4's panels: every curve in full, and with `detail_from`, below it the same
-/// curves from that step on, the y axis fitted to those tests alone (the first tests'
-/// deep dips would otherwise flatten the rest).
+/// Figure 4's panels: every curve in full, and with `detail`, below it the same curves
+/// from `detail.from` on within `detail.y_range` (the first tests' deep dips would
+/// otherwise flatten the rest).
 fn curve_panels<'a>(
     metric: &'a Metric,
     series: Vec<Series>,
-    detail_from: Option<u64>,
+    detail: Option<Detail>,
 ) -> Vec<Panel<'a>> {
-    let Some(from) = detail_from else {
+    let Some(d) = detail else {
         return vec![Panel {
             name: String::new(),
             axes: steps_axes(metric),
             series,
         }];
     };
-    let from = from as f64;
+    let from = d.from as f64;
     let later: Vec<Series> = series
         .iter()
         .map(|s| Series {
@@ -110,11 +110,14 @@ fn curve_panels<'a>(
         },
         Panel {
             name: format!(
-                "from {} steps on (y axis fitted to these tests)",
-                super::ticks::steps(from)
+                "from {} steps on, y from {} to {} (tests beyond: marked on the edge)",
+                super::ticks::steps(from),
+                super::ticks::number(d.y_range.0),
+                super::ticks::number(d.y_range.1),
             ),
             axes: Axes {
                 x_from: Some(from),
+                y_range: Some(d.y_range),
                 ..steps_axes(metric)
             },
             series: later,
@@ -196,10 +199,10 @@ pub fn draw(
     let path = dir.join(FIGURE);
     let (seeds, differ) = seed_counts(results);
     match exp.figure {
-        Figure::Curves { detail_from } => {
+        Figure::Curves { detail } => {
             let s = series_of(results.groups.iter(), str::to_string, differ);
             let title = format!("{}: {} (mean ± s.e., {seeds})", exp.title, exp.metric.label);
-            panels(&path, &title, &curve_panels(&exp.metric, s, detail_from), 1)?;
+            panels(&path, &title, &curve_panels(&exp.metric, s, detail), 1)?;
         }
         Figure::MapPanels { second_row } => {
             let both = second_row.as_ref().zip(second);
@@ -311,7 +314,7 @@ mod tests {
     }
 
     #[test]
-    fn figure_4_draws_every_test_and_below_them_the_tests_from_the_detail_step_on() {
+    fn figure_4_draws_every_test_and_below_them_the_later_tests_in_a_fixed_range() {
         use ovi_algo::experiment::table::TEST_RETURN;
         let curve = |label: &str| Series {
             label: label.into(),
@@ -319,40 +322,48 @@ mod tests {
                 (0.0, -395.0, 10.0),
                 (50_000.0, -40.0, 1.0),
                 (100_000.0, 12.0, 1.0),
-                (150_000.0, 30.0, 0.5),
+                (150_000.0, -137.0, 0.5),
+                (200_000.0, 30.0, 0.5),
             ],
         };
         let s = vec![curve("qmix-ovi"), curve("cw-qmix")];
         let one = curve_panels(&TEST_RETURN, s.clone(), None);
         assert_eq!(one.len(), 1);
         assert_eq!(one[0].series[0].points, s[0].points);
-        assert_eq!(one[0].axes.x_from, None);
+        assert_eq!((one[0].axes.x_from, one[0].axes.y_range), (None, None));
 
-        let two = curve_panels(&TEST_RETURN, s.clone(), Some(100_000));
+        let detail = Detail {
+            from: 100_000,
+            y_range: (-10.0, 42.0),
+        };
+        let two = curve_panels(&TEST_RETURN, s.clone(), Some(detail));
         assert_eq!(two.len(), 2);
         assert_eq!(
             two[0].series[1].points, s[1].points,
             "the top panel has every test"
         );
+        assert_eq!(two[0].axes.y_range, None);
         assert_eq!(two[1].axes.x_from, Some(100_000.0));
-        assert_eq!(
-            two[1].name,
-            "from 100k steps on (y axis fitted to these tests)"
-        );
-        for (detail, full) in two[1].series.iter().zip(&s) {
-            assert_eq!(detail.label, full.label);
+        assert_eq!(two[1].axes.y_range, Some((-10.0, 42.0)));
+        for (later, full) in two[1].series.iter().zip(&s) {
+            assert_eq!(later.label, full.label);
             assert_eq!(
-                detail.points,
+                later.points,
                 full.points[2..],
                 "only the tests from 100k on"
             );
         }
-        // Drawn, the two panels stack in one column.
+        // Drawn, the two panels stack in one column, and the dip to −137 is marked on
+        // the detail panel's floor with its value.
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f.svg");
         panels(&path, "t", &two, 1).unwrap();
         let svg = std::fs::read_to_string(&path).unwrap();
         assert!(svg.contains("every test") && svg.contains("from 100k steps on"));
+        assert!(
+            svg.lines().any(|l| l.trim() == "-137"),
+            "the out-of-range test's value is written"
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! sits outside the curves, on the right.
 
 pub mod bars;
+pub mod clip;
 pub mod figures;
 pub mod palette;
 pub mod ticks;
@@ -31,7 +32,8 @@ pub struct Axes<'a> {
     pub y: &'a str,
     /// Whether x counts environment steps (ticks `200k`, `1M`).
     pub x_steps: bool,
-    /// A fixed y range (a win rate's `0..1`), else fitted to the data.
+    /// A fixed y range (a win rate's `0..1`), else fitted to the data. Curves are cut
+    /// where they leave it, and a test beyond it is marked on the edge with its value.
     pub y_range: Option<(f64, f64)>,
     /// Where the x axis starts, when not at 0 (or the data's least x, if that is below
     /// 0).
@@ -195,14 +197,38 @@ fn panel(
             .chain(s.points.iter().rev().map(|&(x, m, se)| (x, m - se)))
             .collect();
         chart
-            .draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                clip::polygon(&band, y0, y1),
+                c.mix(0.18).filled(),
+            )))
             .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(LineSeries::new(
-                s.points.iter().map(|&(x, m, _)| (x, m)),
-                c.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?;
+        let line: Vec<(f64, f64)> = s.points.iter().map(|&(x, m, _)| (x, m)).collect();
+        for piece in clip::polyline(&line, y0, y1) {
+            chart
+                .draw_series(LineSeries::new(piece, c.stroke_width(2)))
+                .map_err(|e| e.to_string())?;
+        }
+        // A test beyond a fixed range: a triangle on the edge, pointing out, and its value.
+        for &(x, m) in line.iter().filter(|p| p.1 < y0 || p.1 > y1) {
+            let (edge, size, dy) = if m < y0 { (y0, -7, -20) } else { (y1, 7, 8) };
+            chart
+                .draw_series(std::iter::once(TriangleMarker::new(
+                    (x, edge),
+                    size,
+                    c.filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((x, edge))
+                        + Text::new(
+                            ticks::number(m),
+                            (12, dy),
+                            ("sans-serif", 13).into_font().color(&c),
+                        ),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
         if s.points.len() < 12 {
             chart
                 .draw_series(
