@@ -3,10 +3,13 @@
 //! instead, and a band to the part of it inside.
 
 /// The pieces of the polyline `points` that lie within `lo ≤ y ≤ hi`, each segment cut
-/// where it crosses a bound.
+/// where it crosses a bound. A segment with a non-finite end is left out.
 pub fn polyline(points: &[(f64, f64)], lo: f64, hi: f64) -> Vec<Vec<(f64, f64)>> {
     let mut pieces: Vec<Vec<(f64, f64)>> = Vec::new();
     for w in points.windows(2) {
+        if !(w[0].1.is_finite() && w[1].1.is_finite()) {
+            continue;
+        }
         let Some((a, b)) = segment(w[0], w[1], lo, hi) else {
             continue;
         };
@@ -99,6 +102,19 @@ mod tests {
         assert!((got[0][1].0 - 0.1).abs() < 1e-12 && got[0][1].1 == -10.0);
         assert!((got[1][0].0 - 1.9).abs() < 1e-12 && got[1][0].1 == -10.0);
         assert_eq!(&got[1][1..], &[(2.0, 0.0), (3.0, 5.0)]);
+    }
+
+    #[test]
+    fn a_nan_test_breaks_the_line_instead_of_bending_it() {
+        let line = [
+            (0.0, 1.0),
+            (1.0, 2.0),
+            (2.0, f64::NAN),
+            (3.0, 3.0),
+            (4.0, 4.0),
+        ];
+        let got = polyline(&line, 0.0, 10.0);
+        assert_eq!(got, vec![line[..2].to_vec(), line[3..].to_vec()]);
     }
 
     #[test]

@@ -234,6 +234,7 @@ fn panel(
                 .draw_series(
                     s.points
                         .iter()
+                        .filter(|p| (y0..=y1).contains(&p.1))
                         .map(|&(x, m, _)| Circle::new((x, m), 3, c.filled())),
                 )
                 .map_err(|e| e.to_string())?;
