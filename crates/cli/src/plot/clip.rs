@@ -54,8 +54,8 @@ fn segment(p: (f64, f64), q: (f64, f64), lo: f64, hi: f64) -> Option<((f64, f64)
 /// The polygon `points` cut to the slab `lo ≤ y ≤ hi` (Sutherland–Hodgman against each
 /// bound; the slab is convex, so this is exact, up to edges of zero area along a bound).
 pub fn polygon(points: &[(f64, f64)], lo: f64, hi: f64) -> Vec<(f64, f64)> {
-    let below = half_plane(points, |y| y >= lo, lo);
-    half_plane(&below, |y| y <= hi, hi)
+    let above_floor = half_plane(points, |y| y >= lo, lo);
+    half_plane(&above_floor, |y| y <= hi, hi)
 }
 
 /// One Sutherland–Hodgman pass: the part of the closed polygon `points` where `keep(y)`,
