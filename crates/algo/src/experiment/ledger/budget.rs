@@ -13,36 +13,39 @@ use crate::experiment::table::{algorithm_of, Experiment};
 /// the experiment's stated default. An entry's cost is its `core_s` (wall time × update
 /// threads), or its `wall_s` where it has no `core_s` (runs added before clocks were kept).
 ///
-/// Within each of these, entries timed by a clock (`checkpoints`, `recorded`) are used
-/// before those timed by `file times`, which include every pause between sessions; a
-/// number that rests on file times alone is an upper bound, and its source says so.
+/// Within each of these, entries timed by the checkpoints' clock are used first; then
+/// those `recorded` by the old pipeline, which counted only a session that ran to the
+/// end and so can miss earlier ones (a lower bound); then those timed by `file times`,
+/// which include every pause between sessions (an upper bound). A number that rests on
+/// one of the bounds says which in its source.
 pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, &'static str) {
-    let rate = |keep: &dyn Fn(&Entry) -> bool| -> Option<(f64, bool)> {
-        let timed = |clocked: bool| {
+    let rate = |keep: &dyn Fn(&Entry) -> bool| -> Option<(f64, Timing)> {
+        let timed = |kind: Timing| {
             let r: Vec<f64> = entries
                 .iter()
                 .filter(|e| keep(e))
                 .filter_map(|e| {
                     let i = e.info.as_ref()?;
-                    if (i.wall_time_source == FILE_TIMES) == clocked {
+                    if Timing::of(&i.wall_time_source) != kind {
                         return None;
                     }
                     let w = i.core_s.or(i.wall_s)?;
                     (i.t_env > 0 && w > 0.0).then(|| w / i.t_env as f64)
                 })
                 .collect();
-            (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+            (!r.is_empty()).then(|| (r.iter().sum::<f64>() / r.len() as f64, kind))
         };
-        timed(true)
-            .map(|r| (r, true))
-            .or_else(|| timed(false).map(|r| (r, false)))
+        [Timing::Clock, Timing::Recorded, Timing::FileTimes]
+            .into_iter()
+            .find_map(timed)
     };
     let algo = algorithm_of(group);
-    let tiers: [(&dyn Fn(&Entry) -> bool, [&'static str; 2]); 3] = [
+    let tiers: [(&dyn Fn(&Entry) -> bool, [&'static str; 3]); 3] = [
         (
             &|e| e.group == group,
             [
                 "this algorithm's runs in the ledger",
+                "this algorithm's runs in the ledger (recorded: at least)",
                 "this algorithm's runs in the ledger (file times: at most)",
             ],
         ),
@@ -50,6 +53,7 @@ pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, 
             &|e| algorithm_of(&e.group) == algo,
             [
                 "this algorithm's runs elsewhere in the experiment",
+                "this algorithm's runs elsewhere in the experiment (recorded: at least)",
                 "this algorithm's runs elsewhere in the experiment (file times: at most)",
             ],
         ),
@@ -57,20 +61,39 @@ pub fn secs_per_step(exp: &Experiment, entries: &[Entry], group: &str) -> (f64, 
             &|_| true,
             [
                 "this experiment's runs in the ledger",
+                "this experiment's runs in the ledger (recorded: at least)",
                 "this experiment's runs in the ledger (file times: at most)",
             ],
         ),
     ];
-    for (keep, [clocked, file_times]) in tiers {
-        if let Some((r, by_clock)) = rate(keep) {
-            return (r, if by_clock { clocked } else { file_times });
+    for (keep, sources) in tiers {
+        if let Some((r, kind)) = rate(keep) {
+            return (r, sources[kind as usize]);
         }
     }
     (exp.secs_per_step, "the experiment's stated default")
 }
 
-/// The `wall_time_source` of a wall time taken from the files' modification times.
-const FILE_TIMES: &str = "file times";
+/// How a `run.json` timing bounds the run's cost, from its `wall_time_source`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Timing {
+    /// The checkpoints' clock: every session, no pauses.
+    Clock = 0,
+    /// The old pipeline's sum, of the sessions that ran to the end only: at least.
+    Recorded = 1,
+    /// From `config.toml` to the last write of `metrics.jsonl`, pauses included: at most.
+    FileTimes = 2,
+}
+
+impl Timing {
+    fn of(source: &str) -> Timing {
+        match source {
+            "recorded" => Timing::Recorded,
+            "file times" => Timing::FileTimes,
+            _ => Timing::Clock,
+        }
+    }
+}
 
 /// The estimated core-seconds of a run.
 pub fn estimate(exp: &Experiment, entries: &[Entry], run: &PlannedRun) -> f64 {
@@ -207,7 +230,7 @@ mod tests {
                 t_env: 1000,
                 wall_s: wall,
                 core_s: None,
-                wall_time_source: "recorded".into(),
+                wall_time_source: "checkpoints".into(),
                 env_steps_per_s: None,
                 ovi_version: "0".into(),
             }),
@@ -256,6 +279,28 @@ mod tests {
                 9e-3,
                 "this algorithm's runs in the ledger (file times: at most)"
             )
+        );
+        // The old pipeline's `recorded` sum can miss sessions that did not run to the
+        // end: used after the clock and before file times, and labelled a lower bound.
+        let mut recorded = entry("cw-qmix", Some(5.0));
+        recorded.info.as_mut().unwrap().wall_time_source = "recorded".into();
+        assert_eq!(
+            secs_per_step(exp, &[paused.clone(), recorded.clone()], "cw-qmix"),
+            (
+                5e-3,
+                "this algorithm's runs in the ledger (recorded: at least)"
+            )
+        );
+        let mut clocked = entry("cw-qmix", Some(3.0));
+        clocked.info.as_mut().unwrap().wall_time_source = "checkpoints".into();
+        assert_eq!(
+            secs_per_step(exp, &[recorded.clone(), paused, clocked], "cw-qmix"),
+            (3e-3, "this algorithm's runs in the ledger")
+        );
+        // At the experiment's tier, the clocked runs of other algorithms come first too.
+        assert_eq!(
+            secs_per_step(exp, &[recorded, entry("qmix", Some(1.0))], "vdn"),
+            (1e-3, "this experiment's runs in the ledger")
         );
     }
 }
