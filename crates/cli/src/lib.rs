@@ -33,7 +33,7 @@ pub enum Command {
     Eval(cmd::eval::Args),
     /// Reproduce the paper's experiments (matrix game, predator-prey, SMAC-lite, beta ablation), optionally into a results ledger.
     Reproduce(cmd::reproduce::Args),
-    /// The results ledger: what it holds and lacks (`status`), import a finished run (`add`).
+    /// The results ledger: what it holds and lacks (`status`), import a finished run (`add`), a row per run (`table`).
     Ledger(cmd::ledger::Args),
     /// Expand a grid of configs × seeds into run directories; run them here or emit Slurm
     /// / command-list job files.

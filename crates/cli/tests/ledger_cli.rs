@@ -1,7 +1,8 @@
 //! `ovi reproduce … --ledger`, `ovi ledger status` and `ovi ledger add` on tiny matrix-game
 //! runs: `--max-runs` takes only part of what is missing, a second reproduce runs only the
 //! rest, the figure and `results.json` come from the ledger, status names what is present
-//! and missing and a mismatched entry's keys, and `ledger add` refuses an unfinished run.
+//! and missing and a mismatched entry's keys, `ledger table` prints a row per matching
+//! entry, and `ledger add` refuses an unfinished run.
 //! With `--emit`, reproduce writes a job per missing run and runs nothing; once the jobs
 //! have run (here, each line of `commands.txt` in a shell), the same command without
 //! `--emit` adds them without training again, byte for byte as a local reproduce would.
@@ -187,6 +188,59 @@ fn reproduce_with_a_ledger_runs_only_what_is_missing_and_draws_from_the_ledger()
         1
     );
     assert_eq!(results["mismatched"][0]["keys"][0], "run.test_interval");
+
+    // `ledger table`: a row per matching entry, in the figure's order, the edited entry
+    // left out and named; each row's last test is the run's own.
+    let mut table = vec![
+        "ledger",
+        "table",
+        s(&ledger),
+        "--experiment",
+        "matrix-game",
+        "--thresholds",
+        "8",
+    ];
+    table.extend(TINY);
+    let (out, err) = ok(&table);
+    let lines: Vec<&str> = out.lines().collect();
+    assert!(
+        lines[0].starts_with("| run | steps | first test |"),
+        "{out}"
+    );
+    assert!(lines[0].contains("| first ≥ 8 |"), "{out}");
+    let rows: Vec<&str> = lines[2..].to_vec();
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r.split(" | ").next().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["| QMIX seed 0", "| VDN seed 0", "| VDN seed 1"],
+        "{out}"
+    );
+    assert!(
+        err.contains("not in the table") && err.contains("run.test_interval"),
+        "{err}"
+    );
+    for (row, dir) in rows.iter().zip(["qmix/seed0", "vdn/seed0", "vdn/seed1"]) {
+        let metrics = std::fs::read_to_string(exp.join(dir).join("metrics.jsonl")).unwrap();
+        let last = metrics
+            .lines()
+            .rev()
+            .find_map(|l| serde_json::from_str::<Value>(l).ok()?["test_return_mean"].as_f64())
+            .unwrap();
+        let cell: f64 = row.split(" | ").nth(3).unwrap().parse().unwrap();
+        assert!((cell - last).abs() < 5e-5, "{dir}: {cell} vs {last}");
+    }
+    let o = ovi(&[
+        "ledger",
+        "table",
+        "no/such/ledger",
+        "--experiment",
+        "pred-prey",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(common::stderr(&o).contains("no/such/ledger"));
 }
 
 #[test]

@@ -1,10 +1,12 @@
 //! `ovi ledger`: the results ledger (finished runs committed under
 //! `<ledger>/<experiment>/<algorithm>/seed<k>/`). `status` prints what is there and what
 //! is missing per experiment, with the core-hours left; `add` imports a finished run
-//! directory (one started by hand with `ovi train`), refusing an unfinished one.
+//! directory (one started by hand with `ovi train`), refusing an unfinished one; `table`
+//! prints a Markdown row per run ([`crate::cmd::ledger_table`]).
 
 use crate::CliError;
 use ovi_algo::experiment::ledger::budget::{estimate, secs_per_step};
+use ovi_algo::experiment::ledger::summary::Columns;
 use ovi_algo::experiment::ledger::{Entry, Ledger, LedgerError, LedgerState};
 use ovi_algo::experiment::table::{find, Experiment, Selection, EXPERIMENTS};
 use std::path::PathBuf;
@@ -31,6 +33,32 @@ pub enum What {
         /// Seeds wanted per algorithm (default: the experiment's).
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         seeds: Option<u64>,
+        /// Overrides the runs were made with (`--set run.t_max=…`).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Every run of an experiment as a row of a Markdown table: steps, first and last
+    /// tests, the mean and range of the last ones, when each threshold was first reached,
+    /// commit and times.
+    Table {
+        /// The ledger directory.
+        #[arg(default_value = "docs/results")]
+        dir: PathBuf,
+        /// The experiment.
+        #[arg(long)]
+        experiment: String,
+        /// The metric (default: the experiment's).
+        #[arg(long)]
+        metric: Option<String>,
+        /// How many of the last tests to average.
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+        last: u64,
+        /// Report the first step whose test reaches each of these values (`20,30,35`).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        thresholds: Vec<f64>,
+        /// Other metrics of the last test to report (`test_captures_mean,...`).
+        #[arg(long, value_delimiter = ',')]
+        extra: Vec<String>,
         /// Overrides the runs were made with (`--set run.t_max=…`).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -92,6 +120,48 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     .map_err(crate::cmd::pipeline::plan_error)?;
                 let entries = ledger.entries(exp.name).map_err(ledger_error)?;
                 print_status(exp, &state, &entries);
+            }
+            Ok(())
+        }
+        What::Table {
+            dir,
+            experiment,
+            metric,
+            last,
+            thresholds,
+            extra,
+            set,
+        } => {
+            let exp = experiment_named(&experiment)?;
+            if !dir.is_dir() {
+                return Err(CliError::input(format!(
+                    "{}: no such ledger directory",
+                    dir.display()
+                )));
+            }
+            let sel = Selection {
+                overrides: set,
+                ..Selection::default()
+            };
+            let seeds: Vec<u64> = (0..exp.seeds).collect();
+            let state = Ledger::new(&dir)
+                .state(exp, &sel, &seeds, &PathBuf::from("."))
+                .map_err(crate::cmd::pipeline::plan_error)?;
+            let cols = Columns {
+                metric: metric.unwrap_or_else(|| exp.metric.key.to_string()),
+                last: last as usize,
+                thresholds,
+                extras: extra,
+            };
+            print!("{}", crate::cmd::ledger_table::table(&state, &cols)?);
+            // Entries that are not the experiment's runs are not in the table; say so
+            // where it does not mix into the Markdown.
+            for m in &state.mismatched {
+                eprintln!(
+                    "ovi: not in the table: {}: {}",
+                    m.entry.dir.display(),
+                    m.problem
+                );
             }
             Ok(())
         }

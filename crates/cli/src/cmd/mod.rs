@@ -7,6 +7,7 @@ pub mod eval;
 pub mod grads;
 pub mod inspect;
 pub mod ledger;
+pub mod ledger_table;
 pub mod pipeline;
 pub mod plot_cmd;
 pub mod presets;

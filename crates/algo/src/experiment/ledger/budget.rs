@@ -2,6 +2,7 @@
 //! `run.json` timings (or the experiment's stated default), and which missing runs fit
 //! into `--max-runs` or a time budget.
 
+use super::info::source;
 use super::Entry;
 use crate::experiment::plan::PlannedRun;
 use crate::experiment::table::{algorithm_of, Experiment};
@@ -88,8 +89,8 @@ enum Timing {
 impl Timing {
     fn of(source: &str) -> Timing {
         match source {
-            "recorded" => Timing::Recorded,
-            "file times" => Timing::FileTimes,
+            source::RECORDED => Timing::Recorded,
+            source::FILE_TIMES => Timing::FileTimes,
             _ => Timing::Clock,
         }
     }

@@ -72,15 +72,27 @@ pub struct RunInfo {
 /// The format tag of `run.json`.
 pub const RUN_INFO_FORMAT: &str = "ovi-run/1";
 
+/// The values of [`RunInfo::wall_time_source`].
+pub mod source {
+    /// The checkpoints' clock, summed over every session of the run.
+    pub const CHECKPOINTS: &str = "checkpoints";
+    /// The old pipeline's sum over the sessions that ran to the end.
+    pub const RECORDED: &str = "recorded";
+    /// From `config.toml` to the last write of `metrics.jsonl`, pauses included.
+    pub const FILE_TIMES: &str = "file times";
+    /// No timing at all.
+    pub const UNKNOWN: &str = "unknown";
+}
+
 impl RunInfo {
     /// Measures a finished run in `dir` of `t_env` steps, here and now.
     pub fn measure(experiment: &str, group: &str, seed: u64, dir: &Path, t_env: u64) -> RunInfo {
         let clock = read_clock(dir).ok().flatten().filter(|c| c.complete);
         let (wall_s, core_s, source) = match (clock, recorded_wall_s(dir), file_time_span(dir)) {
-            (Some(c), _, _) => (Some(c.wall_s), Some(c.core_s), "checkpoints"),
-            (None, Some(w), _) => (Some(w), None, "recorded"),
-            (None, None, Some(w)) => (Some(w), None, "file times"),
-            (None, None, None) => (None, None, "unknown"),
+            (Some(c), _, _) => (Some(c.wall_s), Some(c.core_s), source::CHECKPOINTS),
+            (None, Some(w), _) => (Some(w), None, source::RECORDED),
+            (None, None, Some(w)) => (Some(w), None, source::FILE_TIMES),
+            (None, None, None) => (None, None, source::UNKNOWN),
         };
         RunInfo {
             format: RUN_INFO_FORMAT.into(),

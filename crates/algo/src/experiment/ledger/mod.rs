@@ -12,6 +12,7 @@ pub mod add;
 pub mod budget;
 pub mod diff;
 pub mod info;
+pub mod summary;
 
 use super::collect::{collect, Member};
 use super::plan::{resolve, PlannedRun};
