@@ -198,12 +198,21 @@ fn emit_jobs(
         eprintln!("{line}");
     }
     eprintln!(
-        "ovi: {} runs to run; when they have finished, the same command without --emit {}",
-        runs.len(),
-        if common.ledger.is_some() {
-            "adds them to the ledger and draws the figure"
+        "ovi: {} to run; when {} finished, the same command without --emit {}",
+        match runs.len() {
+            1 => "1 run".to_string(),
+            n => format!("{n} runs"),
+        },
+        if runs.len() == 1 {
+            "it has"
         } else {
-            "collects them and draws the figure"
+            "they have"
+        },
+        match (common.ledger.is_some(), runs.len()) {
+            (true, 1) => "adds it to the ledger and draws the figure",
+            (true, _) => "adds them to the ledger and draws the figure",
+            (false, 1) => "collects it and draws the figure",
+            (false, _) => "collects them and draws the figure",
         }
     );
     Ok(())
