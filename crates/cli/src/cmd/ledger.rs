@@ -54,7 +54,7 @@ pub enum What {
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
         last: u64,
         /// Report the first step whose test reaches each of these values (`20,30,35`).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         thresholds: Vec<f64>,
         /// Other metrics of the last test to report (`test_captures_mean,...`).
         #[arg(long, value_delimiter = ',')]

@@ -161,9 +161,12 @@ fn thousands(n: u64) -> String {
     out
 }
 
-/// Steps in thousands, rounded (`172k`).
+/// Steps in thousands, rounded (`172k`; `0` at step 0).
 fn kilo(t: u64) -> String {
-    format!("{}k", (t as f64 / 1000.0).round() as u64)
+    match (t as f64 / 1000.0).round() as u64 {
+        0 if t == 0 => "0".into(),
+        k => format!("{k}k"),
+    }
 }
 
 #[cfg(test)]
@@ -180,7 +183,8 @@ mod tests {
         assert_eq!(thousands(999), "999");
         assert_eq!(thousands(1_000), "1,000");
         assert_eq!(kilo(171_500), "172k");
-        assert_eq!(kilo(0), "0k");
+        assert_eq!(kilo(0), "0");
+        assert_eq!(kilo(400), "0k");
     }
 
     #[test]
