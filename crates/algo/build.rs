@@ -24,9 +24,15 @@ fn describe() -> String {
     if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
         watch.push(branch);
     }
+    // Only files that exist: cargo treats a missing watched file as always changed, so a
+    // repository without `packed-refs` (a fresh `git init`, a worktree) would rebuild this
+    // crate and everything above it on every cargo command. A ref that gets packed later
+    // deletes its loose file, which is watched.
     for name in watch {
         if let Some(path) = git(&["rev-parse", "--git-path", &name]) {
-            println!("cargo:rerun-if-changed={path}");
+            if PathBuf::from(&path).exists() {
+                println!("cargo:rerun-if-changed={path}");
+            }
         }
     }
     // The tracked sources change without the index changing: watch them too.
@@ -39,8 +45,14 @@ fn describe() -> String {
             }
         }
     }
-    let dirty =
-        git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    // `--no-optional-locks`: status must not refresh the index it is watching.
+    let dirty = git(&[
+        "--no-optional-locks",
+        "status",
+        "--porcelain",
+        "--untracked-files=no",
+    ])
+    .is_some_and(|s| !s.is_empty());
     if dirty {
         format!("{head}-dirty")
     } else {
