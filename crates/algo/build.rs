@@ -4,7 +4,7 @@
 //! source tarball) it is `unknown`. A tree whose tracked files differ from the commit
 //! gets `-dirty`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn git(args: &[&str]) -> Option<String> {
@@ -25,12 +25,12 @@ fn describe() -> String {
         watch.push(branch);
     }
     // Only files that exist: cargo treats a missing watched file as always changed, so a
-    // repository without `packed-refs` (a fresh `git init`, a worktree) would rebuild this
-    // crate and everything above it on every cargo command. A ref that gets packed later
+    // repository without `packed-refs` (one whose refs were never packed) would rebuild
+    // this crate and everything above it on every cargo command. Packing a ref later
     // deletes its loose file, which is watched.
     for name in watch {
         if let Some(path) = git(&["rev-parse", "--git-path", &name]) {
-            if PathBuf::from(&path).exists() {
+            if Path::new(&path).exists() {
                 println!("cargo:rerun-if-changed={path}");
             }
         }
