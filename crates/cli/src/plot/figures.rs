@@ -364,6 +364,22 @@ mod tests {
             svg.lines().any(|l| l.trim() == "-137"),
             "the out-of-range test's value is written"
         );
+
+        // Over 100k–1M the detail panel's first tick label is its left edge, 100k.
+        let long = Series {
+            label: "qmix".into(),
+            points: (1..=10).map(|k| (k as f64 * 1e5, 30.0, 1.0)).collect(),
+        };
+        let two = curve_panels(&TEST_RETURN, vec![long], Some(detail));
+        panels(&path, "t", &two[1..], 1).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        let labels: Vec<&str> = svg
+            .lines()
+            .map(str::trim)
+            .filter(|l| l.ends_with('k') || *l == "1M")
+            .collect();
+        assert_eq!(labels.first(), Some(&"100k"), "{labels:?}");
+        assert_eq!(labels.last(), Some(&"1M"), "{labels:?}");
     }
 
     #[test]

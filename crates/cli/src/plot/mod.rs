@@ -181,7 +181,9 @@ fn panel(
         .y_desc(axes.y)
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&|v| ticks::number(*v))
-        .x_labels(6)
+        // A panel that starts past 0 labels its start (100k, 200k, … over 100k–1M);
+        // six labels there would begin at 200k and leave the left edge unnamed.
+        .x_labels(if axes.x_from.is_some() { 10 } else { 6 })
         .light_line_style(BLACK.mix(0.04))
         .bold_line_style(BLACK.mix(0.1))
         .label_style(("sans-serif", 14))
