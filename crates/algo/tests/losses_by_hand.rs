@@ -76,6 +76,7 @@ fn cfg(algo: Algo) -> LearnerConfig {
             beta: 0.3,
             lambda: 0.2,
             kl_coef: 0.7,
+            instructor_temperature: 0.5,
             ..OviConfig::default()
         },
         ..LearnerConfig::default()
@@ -710,14 +711,18 @@ impl<'a> Reference<'a> {
                     ]
                 } else {
                     let l_td = mean(&|e, t| (q_tot(e, t) - y(e, t)).powi(2));
-                    // Eq. 9–10: Σᵢ KL(πᵢ ‖ π_I^i) over the available actions.
+                    // Eq. 9–10: Σᵢ KL(πᵢ ‖ π_I^i) over the available actions, with
+                    // π_I^i = softmax(Q_I^i / T).
+                    let temperature = cfg.ovi.instructor_temperature;
                     let kl = |e: usize, t: usize| -> f64 {
                         let qi = self.instructors(e, t);
                         (0..N)
                             .map(|i| {
                                 let av = &self.h.avail[e][t][i];
                                 let lp = log_softmax_avail(&self.q[e][t][i], av);
-                                let lpi = log_softmax_avail(&qi[i], av);
+                                let cooled: Vec<f64> =
+                                    qi[i].iter().map(|q| q / temperature).collect();
+                                let lpi = log_softmax_avail(&cooled, av);
                                 (0..NA)
                                     .filter(|&a| av[a])
                                     .map(|a| lp[a].exp() * (lp[a] - lpi[a]))

@@ -108,6 +108,10 @@ pub struct OviConfig {
     pub lambda: f64,
     /// KL coefficient of the local constraint (Eq. 12). *Ours*: 1.
     pub kl_coef: f64,
+    /// Temperature `T` of the instructors' policy in the local constraint,
+    /// `π_I^i = softmax(Q_I^i(s, ·) / T)` (Eq. 7 and 10 at `T` = 1, the paper's form).
+    /// Its mode, the suggested action, does not depend on `T`.
+    pub instructor_temperature: f64,
     /// The joint value `Q_jt` (`central_q` uses `learner.wqmix.central_embed`).
     pub joint: JointKind,
     /// Hidden width of `joint = "mlp"`.
@@ -183,6 +187,7 @@ pub const MOVED_KEYS: &[(&str, &str)] = &[
     ("beta", "ovi.beta"),
     ("lambda", "ovi.lambda"),
     ("kl_coef", "ovi.kl_coef"),
+    ("instructor_temperature", "ovi.instructor_temperature"),
     ("joint", "ovi.joint"),
     ("joint_embed", "ovi.joint_embed"),
     ("instructor_input", "ovi.instructor_input"),
@@ -275,6 +280,7 @@ impl Default for OviConfig {
             beta: 0.1,
             lambda: 0.1,
             kl_coef: 1.0,
+            instructor_temperature: 1.0,
             joint: JointKind::CentralQ,
             joint_embed: 256,
             instructor_input: InstructorInput::StateObsId,

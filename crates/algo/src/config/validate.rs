@@ -31,6 +31,7 @@ impl Config {
         c.positive("adam_eps", l.adam_eps)?;
         c.positive("grad_clip", l.grad_clip)?;
         c.non_negative("ovi.kl_coef", l.ovi.kl_coef)?;
+        c.positive("ovi.instructor_temperature", l.ovi.instructor_temperature)?;
         c.non_negative("qtran.opt_coef", l.qtran.opt_coef)?;
         c.non_negative("qtran.nopt_coef", l.qtran.nopt_coef)?;
         c.count("batch_size", l.batch_size)?;

@@ -8,8 +8,8 @@
 //!   double Q over the agents' greedy actions), and `Q^jt` regresses on the same `y`
 //!   (Eq. 6). As losses: `L_opt = Σ m·wᵢ·(y − Q_I^i(s, aᵢ))² / Σ m`, `wᵢ = 1` if `δᵢ ≥ 0`
 //!   else β, and `L_TD^jt = Σ m·(Q^jt(s, a) − y)² / Σ m`.
-//! - Eq. 7: the instructors' policy `π_I^i = softmax(Q_I^i(s, ·))`; its mode is the
-//!   suggested action `â_t^i`.
+//! - Eq. 7: the instructors' policy `π_I^i = softmax(Q_I^i(s, ·) / T)`, `T` =
+//!   `instructor_temperature` (1 in the paper); its mode is the suggested action `â_t^i`.
 //! - Eq. 8, the global instructive constraint (QMIX-OVI): `L_g = Σ m·ω·(Q_tot − y)² / Σ m`,
 //!   `ω = 1` on the suggested joint action or where `y > Q^jt(s, â)`, else λ.
 //! - Eq. 9–10, the local instructive constraint (QPLEX-OVI):
@@ -170,7 +170,8 @@ impl Learner for Ovi {
             }
             Constraint::Local => {
                 let l_td = masked_mean(tape, td.td2, u.mask, u.mask_sum);
-                let l_l = local_constraint(tape, &u, batch, &q_i_v);
+                let temperature = self.cfg.instructor_temperature as Real;
+                let l_l = local_constraint(tape, &u, batch, &q_i_v, temperature);
                 let l_l_scaled = tape.scale(l_l, self.cfg.kl_coef as Real);
                 let kl_value = tape.scalar_value(l_l) as f64;
                 report.diagnostic("kl_mean", kl_value / n as f64);
@@ -210,13 +211,20 @@ impl Learner for Ovi {
 }
 
 /// Eq. 9–10: `L_l = Σ m·Σᵢ KL(πᵢ(·|τᵢ) ‖ π_I^i(·|s)) / Σ m` over the available actions,
-/// the instructors' policy a constant.
-fn local_constraint(tape: &mut Tape, u: &Unrolled, batch: &Batch, q_i_v: &Mat) -> Var {
+/// the instructors' policy `softmax(Q_I / T)` a constant (`x / 1` is `x` exactly, so
+/// `T` = 1 is the paper's Eq. 7 bit for bit).
+fn local_constraint(
+    tape: &mut Tape,
+    u: &Unrolled,
+    batch: &Batch,
+    q_i_v: &Mat,
+    temperature: Real,
+) -> Var {
     let (b, n) = (u.b, u.n);
     let mut per_t = Vec::with_capacity(u.t);
     for k in 0..u.t {
         let avail = &batch.avail[k];
-        let rows = instructor_rows(q_i_v, k, b * n);
+        let rows = instructor_rows(q_i_v, k, b * n).mapv(|q| q / temperature);
         let log_pi_i = tape.constant(log_softmax_values(&rows, avail));
         let log_pi = tape.log_softmax(u.q[k], Some(avail));
         let pi = tape.softmax(u.q[k], Some(avail));
