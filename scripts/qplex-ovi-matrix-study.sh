@@ -6,7 +6,8 @@
 #             matrix games);
 #   kl_coef:  the weight of the local KL constraint (Eq. 12);
 #   beta:     the weight of negative errors in the optimistic loss (Eq. 4), under the
-#             preset schedule and under uniform exploration.
+#             preset schedule and under uniform exploration;
+#   temperature: T of the instructors' policy softmax(Q_I / T) in the local constraint.
 # Usage: scripts/qplex-ovi-matrix-study.sh OUT [OVI_BINARY]
 # Then: ovi aggregate OUT/<axis> for each axis directory.
 set -euo pipefail
@@ -15,6 +16,7 @@ ovi=${2:-target/release/ovi}
 # Config keys (kept here so a rename is one line).
 KL=${KL_KEY:-learner.ovi.kl_coef}
 BETA=${BETA_KEY:-learner.ovi.beta}
+TEMP=${TEMP_KEY:-learner.ovi.instructor_temperature}
 sweep() { "$ovi" sweep --preset matrix-ovi/qplex-ovi --seeds 5 --run local --jobs 1 --quiet "$@"; }
 
 # Schedules: (anneal, t_max). The preset is (2500, 5000).
@@ -27,5 +29,6 @@ done
 sweep --out "$out/schedule-uniform-t5000" --set learner.epsilon_finish=1.0
 sweep --out "$out/kl_coef" --grid "$KL=0.1,0.3,3,10"
 sweep --out "$out/beta-uniform" --grid "$BETA=0.01,0.1,0.3" --set learner.epsilon_finish=1.0
+sweep --out "$out/instructor_temperature" --grid "$TEMP=0.1,0.3,1,3,10"
 for d in "$out"/*/; do "$ovi" aggregate "$d" > "$d/aggregate.txt" 2>&1 || true; done
 echo "study finished: $out"
