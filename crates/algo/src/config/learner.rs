@@ -109,7 +109,7 @@ pub struct OviConfig {
     /// KL coefficient of the local constraint (Eq. 12). *Ours*: 1.
     pub kl_coef: f64,
     /// Temperature `T` of the instructors' policy in the local constraint,
-    /// `π_I^i = softmax(Q_I^i(s, ·) / T)` (Eq. 7 and 10 at `T` = 1, the paper's form).
+    /// `π_I^i = softmax(Q_I^i(s, ·) / T)` (Eq. 7 at `T` = 1, the paper's form).
     /// Its mode, the suggested action, does not depend on `T`.
     pub instructor_temperature: f64,
     /// The joint value `Q_jt` (`central_q` uses `learner.wqmix.central_embed`).

@@ -224,7 +224,8 @@ fn local_constraint(
     let mut per_t = Vec::with_capacity(u.t);
     for k in 0..u.t {
         let avail = &batch.avail[k];
-        let rows = instructor_rows(q_i_v, k, b * n).mapv(|q| q / temperature);
+        let mut rows = instructor_rows(q_i_v, k, b * n);
+        rows.mapv_inplace(|q| q / temperature);
         let log_pi_i = tape.constant(log_softmax_values(&rows, avail));
         let log_pi = tape.log_softmax(u.q[k], Some(avail));
         let pi = tape.softmax(u.q[k], Some(avail));
