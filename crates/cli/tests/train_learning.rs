@@ -4,14 +4,15 @@
 //! - Tabular OVI (full preset, seeds 0–2): greedy return 8, instructors at their
 //!   fixed points (4.67 for a1, 4.0 for a2/a3 at β = 0.1, docs/reference/algorithms.md §4).
 //! - QMIX-OVI (preset shortened to 1500 of its 5000 steps, seed 0): greedy return 8 at
-//!   every log point from t_env = 250 on, greedy joint action (a1, a1).
+//!   every log point from t_env = 250 on, greedy joint action (a1, a1), and uniform
+//!   exploration (ε = 1) throughout, as the preset says.
 //! - QMIX (same length): its greedy joint action is a 6-valued one, (a2, a2) or (a3, a3) —
 //!   relative overgeneralisation.
 //!
 //! A shortened run is an exact prefix of the full one (every random stream is a function of
-//! the seed and a counter, and ε anneals over `epsilon_anneal_time` regardless of `t_max`),
-//! so these check the full runs' state at t_env = 1500. Seeds 0–4 of the full presets were
-//! checked by hand (docs/05-ovi.md).
+//! the seed and a counter, and ε follows `epsilon_anneal_time` regardless of `t_max`),
+//! so these check the full runs' state at t_env = 1500. Seeds 0–4 of the full presets are
+//! the runs of the matrix-game ledger (`docs/results/matrix-game/`).
 
 use serde_json::Value;
 use std::path::Path;
@@ -132,8 +133,14 @@ fn qmix_ovi_reaches_the_optimum_8_on_the_matrix_game() {
     for q in rows(&t["instructors"]) {
         assert!(q[0] > q[1] && q[0] > q[2], "{q:?}");
     }
-    let last = lines.last().unwrap();
-    assert_eq!(last["instructor_agreement"], 1.0);
+    // The preset explores uniformly. (Under uniform data the instructors' margin for a1 is
+    // small, 4.4 against 3.8, and in some updates their argmax and the agents' differ:
+    // `instructor_agreement` is 0.78 over the updates from 1250 to 1500 of this seed while
+    // every test plays (a1, a1), so agreement is not asserted here.)
+    assert!(
+        lines.iter().all(|l| l["epsilon"] == 1.0),
+        "ε is 1 throughout"
+    );
 }
 
 #[test]

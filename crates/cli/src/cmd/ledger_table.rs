@@ -161,12 +161,14 @@ fn thousands(n: u64) -> String {
     out
 }
 
-/// Steps in thousands, rounded (`172k`; `0` at step 0).
+/// Steps in thousands, rounded (`172k`), from 10,000 on; below that exactly (`250`,
+/// `2,250`), so that a short run's steps (the matrix game's tests every 250) are not all
+/// written `0k`.
 fn kilo(t: u64) -> String {
-    match (t as f64 / 1000.0).round() as u64 {
-        0 if t == 0 => "0".into(),
-        k => format!("{k}k"),
+    if t < 10_000 {
+        return thousands(t);
     }
+    format!("{}k", (t as f64 / 1000.0).round() as u64)
 }
 
 #[cfg(test)]
@@ -183,8 +185,10 @@ mod tests {
         assert_eq!(thousands(999), "999");
         assert_eq!(thousands(1_000), "1,000");
         assert_eq!(kilo(171_500), "172k");
+        assert_eq!(kilo(10_000), "10k");
         assert_eq!(kilo(0), "0");
-        assert_eq!(kilo(400), "0k");
+        assert_eq!(kilo(250), "250");
+        assert_eq!(kilo(2_250), "2,250");
     }
 
     #[test]
