@@ -15,8 +15,8 @@
 use ovi_algo::batch::Batch;
 use ovi_algo::buffer::{Episode, Packed};
 use ovi_algo::config::{
-    Algo, InstructorInput, JointKind, LearnerConfig, OviConfig, QplexConfig, QtranConfig,
-    TabularConfig, WqmixConfig,
+    Algo, InstructorInput, JointKind, LearnerConfig, OmegaRule, OviConfig, QplexConfig,
+    QtranConfig, TabularConfig, WqmixConfig,
 };
 use ovi_algo::learner::heads::{Head, Joint};
 use ovi_algo::learner::NonFiniteLoss;
@@ -687,11 +687,17 @@ impl<'a> Reference<'a> {
                 });
                 diag.push(("instructor_agreement", agreement));
                 if self.l.algo == Algo::QmixOvi {
-                    // Eq. 8: ω = 1 on the suggested joint action or where y beats its value.
+                    // Eq. 8: ω = 1 on the suggested joint action or where y beats its value
+                    // (or, as the `omega` ablations, on one of the two only).
                     let omega = |e: usize, t: usize| -> f64 {
                         let s = suggested(e, t);
-                        let full = taken(e, t) == s
-                            || y(e, t) > self.q_jt(&self.target, &self.tqc, &s, e, t);
+                        let same = taken(e, t) == s;
+                        let beats = y(e, t) > self.q_jt(&self.target, &self.tqc, &s, e, t);
+                        let full = match cfg.ovi.omega {
+                            OmegaRule::Either => same || beats,
+                            OmegaRule::Suggestion => same,
+                            OmegaRule::Target => beats,
+                        };
                         if full {
                             1.0
                         } else {
@@ -870,6 +876,33 @@ fn qmix_ovi_eq_11_terms_match_by_hand() {
     assert!(
         w > 0.0 && w < 1.0,
         "both ω values occur (omega_one_frac {w})"
+    );
+}
+
+#[test]
+fn qmix_ovi_with_one_clause_of_eq_8_matches_by_hand() {
+    let frac = |rule| {
+        let mut c = cfg(Algo::QmixOvi);
+        c.ovi.omega = rule;
+        let r = check(&c);
+        r.diagnostics
+            .iter()
+            .find(|(k, _)| *k == "omega_one_frac")
+            .unwrap()
+            .1
+    };
+    let (either, suggestion, target) = (
+        frac(OmegaRule::Either),
+        frac(OmegaRule::Suggestion),
+        frac(OmegaRule::Target),
+    );
+    // Each clause alone gives full weight to a subset of what both give. On this batch no
+    // taken joint action is the suggestion, so the suggestion clause alone keeps nothing
+    // (the switch reaches the loss) and the target clause keeps all that both keep.
+    assert_eq!(suggestion, 0.0, "{suggestion} {target} {either}");
+    assert!(
+        either > 0.0 && target == either,
+        "{suggestion} {target} {either}"
     );
 }
 

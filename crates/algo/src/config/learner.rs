@@ -1,7 +1,7 @@
 //! The `[learner]` table: what every deep learner shares, and one sub-table per
 //! algorithm family.
 
-use super::{Algo, InstructorInput, JointKind, OptimizerKind, ZPolicyKind};
+use super::{Algo, InstructorInput, JointKind, OmegaRule, OptimizerKind, ZPolicyKind};
 use serde::{Deserialize, Serialize};
 
 /// The learner's algorithm and hyper-parameters (*ours* where marked): what every deep
@@ -106,6 +106,9 @@ pub struct OviConfig {
     pub beta: f64,
     /// λ: the global constraint's weight off the suggested action (Eq. 8). *Ours*: 0.1.
     pub lambda: f64,
+    /// Which clauses of Eq. 8 give full weight: `either` (the paper's), or one alone as
+    /// an ablation, `suggestion` or `target`.
+    pub omega: OmegaRule,
     /// KL coefficient of the local constraint (Eq. 12). *Ours*: 1.
     pub kl_coef: f64,
     /// Temperature `T` of the instructors' policy in the local constraint,
@@ -279,6 +282,7 @@ impl Default for OviConfig {
         OviConfig {
             beta: 0.1,
             lambda: 0.1,
+            omega: OmegaRule::Either,
             kl_coef: 1.0,
             instructor_temperature: 1.0,
             joint: JointKind::CentralQ,

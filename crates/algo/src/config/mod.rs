@@ -104,6 +104,32 @@ pub enum JointKind {
     Mlp,
 }
 
+/// Which clauses of Eq. 8 give a sample of the global constraint full weight
+/// (`learner.ovi.omega`). The paper's rule is `either`; the other two are ablations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OmegaRule {
+    /// ω = 1 where the taken joint action is the suggestion *or* `y > Q_jt^−(s, â)`
+    /// (Eq. 8, the default).
+    Either,
+    /// ω = 1 only where the taken joint action is the suggestion.
+    Suggestion,
+    /// ω = 1 only where `y > Q_jt^−(s, â)` (CW-QMIX's clause, with OVI's reference).
+    Target,
+}
+
+impl OmegaRule {
+    /// Whether a sample gets full weight: `same`, its taken joint action is the
+    /// reference; `beats`, its target beats the reference's target joint value.
+    pub fn full(self, same: bool, beats: bool) -> bool {
+        match self {
+            OmegaRule::Either => same || beats,
+            OmegaRule::Suggestion => same,
+            OmegaRule::Target => beats,
+        }
+    }
+}
+
 /// What the instructors see (`learner.ovi.instructor_input`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -290,6 +316,22 @@ fn keyed_error(path: &str, inner: &str) -> ConfigError {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn each_omega_rule_keeps_its_clauses_of_eq_8() {
+        use OmegaRule::*;
+        let table = |r: OmegaRule| {
+            [
+                r.full(false, false),
+                r.full(true, false),
+                r.full(false, true),
+                r.full(true, true),
+            ]
+        };
+        assert_eq!(table(Either), [false, true, true, true]);
+        assert_eq!(table(Suggestion), [false, true, false, true]);
+        assert_eq!(table(Target), [false, false, true, true]);
+    }
+
     use super::*;
 
     const ENV: &str = "[env]\nkind = \"matrix\"\npayoff = [[1]]\n";

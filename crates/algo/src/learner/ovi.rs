@@ -155,10 +155,11 @@ impl Learner for Ovi {
 
         let total = match self.constraint {
             Constraint::Global => {
-                // Eq. 8: ω = 1 on the suggested joint action or where y beats Q^jt of it.
-                let lambda = self.cfg.lambda as Real;
-                let omega =
-                    reference_weight(tape, target, &self.joint, batch, &u, &suggested, y, lambda);
+                // Eq. 8: ω = 1 on the suggested joint action or where y beats Q^jt of it
+                // (`learner.ovi.omega` can keep one clause only, as an ablation).
+                let (lambda, rule) = (self.cfg.lambda as Real, self.cfg.omega);
+                let (j, s) = (&self.joint, &suggested);
+                let omega = reference_weight(tape, target, j, batch, &u, s, y, lambda, rule);
                 report.diagnostic("omega_one_frac", weight_one_fraction(&omega, batch));
                 let l_g = weighted_mean(tape, td.td2, omega, &u);
                 report.term(tape, "loss_td_jt", l_td_jt);

@@ -6,13 +6,15 @@ use super::heads::Joint;
 use super::targets::masked_mean;
 use super::unroll::{taken_equals, Unrolled};
 use crate::batch::Batch;
+use crate::config::OmegaRule;
 use ovi_nn::ParamStore;
 use ovi_tape::{Mat, Real, Tape, Var};
 
 /// The weight of every sample `(t, b)` against a reference joint action `â` (CW-QMIX: the
 /// online greedy one; OVI, Eq. 8: the instructors' suggestion): 1 where the taken joint
 /// action is `â` or where the target beats the target joint value of `â`,
-/// `y > Q_jt^−(s, â)`, and `low` (CW-QMIX's α, OVI's λ) elsewhere.
+/// `y > Q_jt^−(s, â)`, and `low` (CW-QMIX's α, OVI's λ) elsewhere. `rule` can keep one
+/// clause only (an ablation of Eq. 8; CW-QMIX always uses both).
 #[allow(clippy::too_many_arguments)]
 pub fn reference_weight(
     tape: &mut Tape,
@@ -23,11 +25,12 @@ pub fn reference_weight(
     reference: &[Vec<usize>],
     y: &Mat,
     low: Real,
+    rule: OmegaRule,
 ) -> Mat {
     let q_ref = joint.target_at(tape, target, batch, u, reference);
     let same = taken_equals(&batch.actions, reference, u.b, u.n);
     Mat::from_shape_fn(y.dim(), |(r, _)| {
-        if same[r] || y[[r, 0]] > q_ref[[r, 0]] {
+        if rule.full(same[r], y[[r, 0]] > q_ref[[r, 0]]) {
             1.0
         } else {
             low

@@ -13,7 +13,7 @@ use super::weights::{reference_weight, underestimate_weight, weight_one_fraction
 use super::{agent, plain_batch, AgentActor, Learner, Loss, Stores, TrainReport};
 use crate::batch::Batch;
 use crate::buffer::Episode;
-use crate::config::{Algo, LearnerConfig};
+use crate::config::{Algo, LearnerConfig, OmegaRule};
 use crate::eval::{deep_tables, MatrixTables, Parts};
 use crate::runner::Actor;
 use ovi_envs::{Env, EnvSpec};
@@ -96,7 +96,8 @@ impl Learner for Wqmix {
             Weighting::Optimistic => underestimate_weight(&td.q_tot, &td.y, alpha),
             Weighting::Central => {
                 let (c, g) = (&self.central, &u.greedy_now);
-                reference_weight(tape, target, c, batch, &u, g, &td.y, alpha)
+                let rule = OmegaRule::Either;
+                reference_weight(tape, target, c, batch, &u, g, &td.y, alpha, rule)
             }
         };
         report.diagnostic("w_one_frac", weight_one_fraction(&w, batch));
