@@ -16,7 +16,7 @@
 mod small_batch;
 
 use ovi_algo::batch::Batch;
-use ovi_algo::config::{Algo, LearnerConfig};
+use ovi_algo::config::{Algo, LearnerConfig, OmegaRule};
 use ovi_algo::learner::inspect::term_gradients;
 use ovi_algo::learner::unroll::Unrolled;
 use ovi_algo::learner::weights::reference_weight;
@@ -196,7 +196,17 @@ fn the_weight_is_one_only_where_the_target_strictly_beats_the_reference() {
         .target_at(&mut tape, d.target(), &b, &u, &reference);
     let low: Real = 0.2;
     let w_at = |tape: &mut Tape, y: &Mat, r: &[Vec<usize>]| {
-        reference_weight(tape, d.target(), l.joint(), &b, &u, r, y, low)
+        reference_weight(
+            tape,
+            d.target(),
+            l.joint(),
+            &b,
+            &u,
+            r,
+            y,
+            low,
+            OmegaRule::Either,
+        )
     };
     let tie = w_at(&mut tape, &q_ref, &reference);
     assert!(
