@@ -316,6 +316,8 @@ fn keyed_error(path: &str, inner: &str) -> ConfigError {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn each_omega_rule_keeps_its_clauses_of_eq_8() {
         use OmegaRule::*;
@@ -331,8 +333,6 @@ mod tests {
         assert_eq!(table(Suggestion), [false, true, false, true]);
         assert_eq!(table(Target), [false, false, true, true]);
     }
-
-    use super::*;
 
     const ENV: &str = "[env]\nkind = \"matrix\"\npayoff = [[1]]\n";
 
